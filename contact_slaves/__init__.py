@@ -1,0 +1,25 @@
+"""Contact slaves, one module per tier; each is pure physics functions plus a thin ContactSlave class.
+
+``SLAVE_TYPES`` maps the YAML ``contact.type`` names to (slave class, parameter dataclass).
+"""
+from .bekker import BekkerParameters, BekkerSlave
+from .penalty import PenaltyParameters, PenaltySlave
+from .rigid import RigidParameters, RigidSlave
+from .zero import ZeroSlave
+
+SLAVE_TYPES = {
+    "rigid": (RigidSlave, RigidParameters),
+    "penalty": (PenaltySlave, PenaltyParameters),
+    "bekker": (BekkerSlave, BekkerParameters),
+    "none": (ZeroSlave, None),
+}
+
+
+def make_slave(contact_spec):
+    """A slave instance for a cosim.config.ContactSpec."""
+    slave_cls, params_cls = SLAVE_TYPES[contact_spec.type]
+    if params_cls is None:
+        return slave_cls()
+    if contact_spec.type == "bekker":
+        return slave_cls(contact_spec.params, soil=contact_spec.soil)
+    return slave_cls(contact_spec.params)

@@ -1,0 +1,213 @@
+"""Single-point Bekker-Wong contact for a rigid wheel (optionally with grousers).
+
+Physics (Wong, Theory of Ground Vehicles, 4th ed. 2008, ch. 2 and 4; Wong & Reece 1967):
+
+* Pressure-sinkage (Bekker): p = (k_c/b + k_phi) z^n, b = wheel width.
+* Contact arc from the entry angle theta_1 = acos(1 - z0/R) to the exit angle theta_2 = -lambda*theta_1
+  (lambda: rebound ratio, 0 = no rear contact, Wong's rigid-wheel assumption in soft soil). Angles are
+  measured at the centre from "straight down", positive towards the front.
+* Normal stress (Wong-Reece): front region sigma = k (R(cos th - cos th1))^n for th_m <= th <= th1, the
+  rear region mirrored onto it; th_m = (a0 + a1*s) th1 is the angle of maximum stress.
+* Shear (Mohr-Coulomb with Janosi-Hanamoto): tau = (c + sigma tan phi)(1 - exp(-|j|/K)) sign(j),
+  j(th) = R[(th1 - th) - (1 - s)(sin th1 - sin th)].
+* Integrated: drawbar pull F_x = R b int(tau cos th - sigma sin th), load F_z = R b int(tau sin th +
+  sigma cos th), resisting torque T = R^2 b int tau. Rolling (compaction) resistance is the sigma sin th
+  part of F_x.
+* Grousers: Rankine passive earth pressure on each grouser below the rim, p(d) = gamma d N_phi +
+  2 c sqrt(N_phi), N_phi = tan^2(45 deg + phi/2) (Terzaghi, Peck & Mesri 1996), integrated over the
+  grouser height from the rim depth; its thrust acts forward, mobilised like the shear.
+* Lateral: Janosi-Hanamoto on the side-slip displacement along the contact length (a simple,
+  documented stand-in; the paper's scenario drives straight).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from cosim.contract import StepResult, Wrench
+from cosim.slave import ContactSlave
+from cosim.terrain import SoilParameters
+from cosim._jit import njit
+
+from .geometry import ContactFrame, slip_ratio
+
+QUADRATURE_POINTS = 24  # per arc region (midpoint rule)
+
+
+@njit
+def bekker_k_eq(k_c, k_phi, b):
+    return k_c / b + k_phi
+
+
+@njit
+def closed_form_static_sinkage(load_N, k_c, k_phi, n, b, d):
+    """Bekker's rigid-wheel sinkage z0 = [3W / ((3-n)(k_c/b + k_phi) b sqrt(D))]^(2/(2n+1)) (valid z0 < D/6)."""
+    return (3.0 * load_N / ((3.0 - n) * (k_c / b + k_phi) * b * math.sqrt(d))) ** (2.0 / (2.0 * n + 1.0))
+
+
+@njit
+def _normal_stress(theta, theta1, theta2, theta_m, radius, k_eq, n):
+    if theta >= theta_m or theta_m <= theta2:
+        arg = math.cos(theta) - math.cos(theta1)
+    else:  # rear region mapped onto the front one (Wong-Reece)
+        equivalent = theta1 - (theta - theta2) / (theta_m - theta2) * (theta1 - theta_m)
+        arg = math.cos(equivalent) - math.cos(theta1)
+    if arg <= 0.0:
+        return 0.0
+    return k_eq * (radius * arg) ** n
+
+
+@njit
+def _shear_stress(sigma, j, cohesion, tan_phi, K, mobilization):
+    tau_max = cohesion + sigma * tan_phi
+    fraction = 1.0 - math.exp(-abs(j) / K)
+    return mobilization * math.copysign(tau_max * fraction, j)
+
+
+@njit
+def wheel_arc_forces(sinkage, slip, radius, width, k_c, k_phi, n, cohesion, phi_rad, K, a0, a1, rebound,
+                     mobilization):
+    """Integrate Wong-Reece stresses over the contact arc.
+
+    Returns (drawbar_pull_N, normal_load_N, resisting_torque_Nm, theta1_rad, theta2_rad). The torque is
+    about the axle and positive when it resists a forward spin. ``mobilization`` in [0, 1] scales the
+    shear (0 for a wheel at rest, so a parked wheel gets no shear from the slip formula).
+    """
+    if sinkage <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0, 0.0
+    z = min(sinkage, radius)
+    theta1 = math.acos(1.0 - z / radius)
+    theta2 = -rebound * theta1
+    theta_m = max(min(max(a0 + a1 * slip, 0.0), 0.95) * theta1, theta2)
+    k_eq = k_c / width + k_phi
+    tan_phi = math.tan(phi_rad)
+    fx = 0.0
+    fz = 0.0
+    tq = 0.0
+    sin1 = math.sin(theta1)
+    for lo, hi in ((theta_m, theta1), (theta2, theta_m)):
+        step = (hi - lo) / QUADRATURE_POINTS
+        if step <= 0.0:
+            continue
+        for k in range(QUADRATURE_POINTS):
+            theta = lo + (k + 0.5) * step
+            sigma = _normal_stress(theta, theta1, theta2, theta_m, radius, k_eq, n)
+            j = radius * ((theta1 - theta) - (1.0 - slip) * (sin1 - math.sin(theta)))
+            tau = _shear_stress(sigma, j, cohesion, tan_phi, K, mobilization)
+            c, s = math.cos(theta), math.sin(theta)
+            fx += (tau * c - sigma * s) * step
+            fz += (tau * s + sigma * c) * step
+            tq += tau * step
+    return radius * width * fx, radius * width * fz, radius * radius * width * tq, theta1, theta2
+
+
+@njit
+def normal_load_pressure_only(sinkage, radius, width, k_c, k_phi, n):
+    """Vertical load carried at sinkage z0 by pressure alone (no shear, no rear contact)."""
+    return wheel_arc_forces(sinkage, 0.0, radius, width, k_c, k_phi, n, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0)[1]
+
+
+@njit
+def grouser_thrust(sinkage, spin_angle, slip, radius, width, count, height, theta1, theta2, unit_weight,
+                   cohesion, phi_rad, K, mobilization):
+    """Rankine passive earth pressure thrust of the grousers in the soil.
+
+    A grouser at angle th (from straight down) with th2 <= th <= th1 sits at rim depth
+    d = R(cos th - cos th1) and reaches h deeper; its passive resistance per unit width is
+    int_d^{d+h} (gamma x N_phi + 2 c sqrt(N_phi)) dx. Returns (forward_force_N, torque_about_axle_Nm)
+    with the torque positive when it resists a forward spin.
+    """
+    if count <= 0 or height <= 0.0 or sinkage <= 0.0:
+        return 0.0, 0.0
+    n_phi = math.tan(math.pi / 4.0 + phi_rad / 2.0) ** 2
+    cos1 = math.cos(theta1)
+    force = 0.0
+    torque = 0.0
+    pitch = 2.0 * math.pi / count
+    for g in range(count):
+        theta = (spin_angle + g * pitch + math.pi) % (2.0 * math.pi) - math.pi  # wrapped to [-pi, pi)
+        if theta < theta2 or theta > theta1:
+            continue
+        d = radius * (math.cos(theta) - cos1)
+        if d < 0.0:
+            d = 0.0
+        per_width = 0.5 * unit_weight * n_phi * ((d + height) ** 2 - d * d) + 2.0 * cohesion * math.sqrt(n_phi) * height
+        j = radius * ((theta1 - theta) - (1.0 - slip) * (math.sin(theta1) - math.sin(theta)))
+        f = mobilization * math.copysign(width * per_width * (1.0 - math.exp(-abs(j) / K)), j)
+        force += f * math.cos(theta)
+        torque += f * (radius + 0.5 * height)
+    return force, torque
+
+
+@dataclass(frozen=True)
+class BekkerParameters:
+    """Model parameters beyond the soil; angles in rad unless named otherwise."""
+
+    # theta_m = (a0 + a1 s) theta_1 is the angle of maximum normal stress. 0, 0 is Bekker's classic
+    # rigid wheel (each point carries the plate pressure of its depth, what the closed-form sinkage
+    # assumes); Wong & Reece (1967) suggest a0 ~ 0.4, a1 ~ 0.15 for a rolling wheel.
+    theta_m_a0: float = 0.0
+    theta_m_a1: float = 0.0
+    rebound_ratio: float = 0.0  # theta_2 = -rebound_ratio * theta_1
+    normal_damping_N_s_per_m: float = 200.0  # sinkage-rate damping; Bekker soil is not elastic
+    slip_speed_eps_m_per_s: float = 1e-3  # below this speed the wheel counts as at rest
+    grousers: bool = True
+
+
+class BekkerSlave(ContactSlave):
+    """Single-point Bekker contact on the shared terrain surface."""
+
+    diagnostic_names = ("sinkage_m", "slip", "wheel_load_N", "contact_area_m2", "drawbar_pull_N",
+                        "grouser_thrust_N", "entry_angle_rad")
+
+    def __init__(self, params: BekkerParameters | None = None, soil: SoilParameters | None = None):
+        self.params = params or BekkerParameters()
+        self.soil_override = soil
+
+    def setup(self, wheel, terrain):
+        super().setup(wheel, terrain)
+        self.soil = self.soil_override or terrain.soil
+        self.unit_weight_N_per_m3 = self.soil.density_kg_per_m3 * wheel.gravity_m_per_s2
+
+    def do_step(self, t_s, step_s, state):
+        w, soil, p = self.wheel, self.soil, self.params
+        frame = ContactFrame(state, w.radius_m, w.width_m, self.terrain)
+        if frame.sinkage_m <= 0.0:
+            return StepResult(Wrench(), dict.fromkeys(self.diagnostic_names, 0.0))
+        slip = slip_ratio(frame.spin_rad_per_s, w.radius_m, frame.v_forward, p.slip_speed_eps_m_per_s)
+        speed = max(abs(frame.spin_rad_per_s * w.radius_m), abs(frame.v_forward))
+        mobilization = min(1.0, speed / p.slip_speed_eps_m_per_s)
+        pull, load, resist, theta1, theta2 = wheel_arc_forces(
+            frame.sinkage_m, slip, w.radius_m, w.width_m, soil.k_c_N_per_m_n1, soil.k_phi_N_per_m_n2, soil.n,
+            soil.cohesion_Pa, soil.friction_angle_rad, soil.shear_modulus_K_m, p.theta_m_a0, p.theta_m_a1,
+            p.rebound_ratio, mobilization)
+        thrust = grouser_torque = 0.0
+        if p.grousers:
+            thrust, grouser_torque = grouser_thrust(
+                frame.sinkage_m, self._spin_angle(state, frame), slip, w.radius_m, w.width_m, w.grouser_count,
+                w.grouser_height_m, theta1, theta2, self.unit_weight_N_per_m3, soil.cohesion_Pa,
+                soil.friction_angle_rad, soil.shear_modulus_K_m, mobilization)
+        load = max(0.0, load - p.normal_damping_N_s_per_m * frame.v_normal)
+        contact_length = w.radius_m * (math.sin(theta1) - math.sin(theta2))
+        lateral = self._lateral_force(frame, load, contact_length, speed)
+        force, torque = frame.wrench_from_local(pull + thrust, load, lateral, -(resist + grouser_torque),
+                                                w.radius_m - 0.5 * frame.sinkage_m)
+        return StepResult(Wrench(force, torque), {
+            "sinkage_m": frame.sinkage_m, "slip": slip, "wheel_load_N": load,
+            "contact_area_m2": contact_length * w.width_m, "drawbar_pull_N": pull + thrust,
+            "grouser_thrust_N": thrust, "entry_angle_rad": theta1})
+
+    def _spin_angle(self, state, frame):
+        """Angle of the wheel body's x axis from straight down, about the axle (grouser 0's position)."""
+        body_x = state.rotation[:, 0]
+        return math.atan2(float(body_x.dot(frame.e_x)), float(-body_x.dot(frame.e_z)))
+
+    def _lateral_force(self, frame, load, contact_length, speed):
+        soil = self.soil
+        if contact_length <= 0.0:
+            return 0.0
+        side_displacement = contact_length * frame.v_lateral / max(speed, self.params.slip_speed_eps_m_per_s)
+        tau_max = soil.cohesion_Pa * contact_length * self.wheel.width_m + load * math.tan(soil.friction_angle_rad)
+        return -math.copysign(tau_max * (1.0 - math.exp(-abs(side_displacement) / soil.shear_modulus_K_m)),
+                              side_displacement)
+

@@ -1,0 +1,66 @@
+"""Command line: ``cosim run SCENARIO.yaml [--out DIR]`` and ``cosim validate SCENARIO.yaml``.
+
+User errors (bad YAML, a wheel leaving the terrain, a slave failing) print one line and exit non-zero
+(2: bad input, 3: the run failed); results up to a failure stay on disk.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .config import load_scenario
+from .errors import ConfigError, CosimError
+
+
+def _slave_types():
+    from contact_slaves import SLAVE_TYPES
+
+    return SLAVE_TYPES
+
+
+def _print_summary(summary, out_dir):
+    print(f"scenario {summary['scenario']}: simulated {summary['simulated_time_s']:.3f} s in "
+          f"{summary['steps']} steps; wall {summary['wall_time_s']:.2f} s, cpu {summary['cpu_time_s']:.2f} s, "
+          f"cpu/sim {summary['cpu_per_sim']:.4f}")
+    for wheel_id, stats in summary["wheels"].items():
+        print(f"  wheel {wheel_id:<8} {stats['contact']:<8} mean sinkage {1000 * stats['mean_sinkage_m']:7.2f} mm"
+              f"  mean slip {stats['mean_slip']:+.3f}  mean load {stats['mean_wheel_load_N']:8.2f} N")
+    print(f"results in {out_dir}/ (timeseries.csv, summary.json)")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="cosim", description="Rover wheel-ground contact co-simulation")
+    commands = parser.add_subparsers(dest="command", required=True)
+    run = commands.add_parser("run", help="run a scenario and write results")
+    run.add_argument("scenario")
+    run.add_argument("--out", help="output directory (default: output.dir of the scenario)")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    check = commands.add_parser("validate", help="check a scenario without running it")
+    check.add_argument("scenario")
+    args = parser.parse_args(argv)
+    try:
+        scenario = load_scenario(args.scenario, _slave_types())
+        if args.command == "validate":
+            print(f"{args.scenario}: ok ({len(scenario.wheels)} wheels: "
+                  f"{', '.join(f'{w.wheel_id}={w.contact.type}' for w in scenario.wheels)}; "
+                  f"{scenario.simulation.n_steps} steps of {scenario.simulation.communication_step_s:g} s)")
+            return 0
+        from .scenario import run_scenario
+
+        out_dir = args.out or scenario.output_dir
+        summary = run_scenario(scenario, out_dir, progress=not args.quiet)
+        _print_summary(summary, out_dir)
+        return 0
+    except ConfigError as exc:
+        print(f"error: {args.scenario}: {exc}", file=sys.stderr)
+        return 2
+    except CosimError as exc:
+        print(f"error: {args.scenario}: {exc}", file=sys.stderr)
+        return 3
+    except KeyboardInterrupt:
+        print("interrupted; results up to now are on disk", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,109 @@
+"""Observers: the streamed time-series CSV, per-wheel statistics and a progress display.
+
+CSV columns (SI units in every name; one row every ``every_n_steps`` communication steps and one at
+the end): ``time_s``, the master's ``chassis.*`` values, and per wheel ``<id>.<quantity>_<unit>``:
+centre position and velocity (world), spin rate about the axle, the wrench on the wheel (world, about
+the centre), ``wheel_load_N``, ``sinkage_m``, ``slip``, the drive torque and every diagnostic its
+slave declares. A row is written as soon as it is sampled and the file is flushed regularly, so a
+failed run keeps everything up to the failure.
+"""
+from __future__ import annotations
+
+import csv
+import math
+import sys
+import time
+
+STANDARD_DIAGNOSTICS = ("wheel_load_N", "sinkage_m", "slip")
+_STATE_COLUMNS = ("x_m", "y_m", "z_m", "vx_m_per_s", "vy_m_per_s", "vz_m_per_s", "spin_rad_per_s")
+_WRENCH_COLUMNS = ("force_x_N", "force_y_N", "force_z_N", "torque_x_Nm", "torque_y_Nm", "torque_z_Nm")
+
+
+class CsvRecorder:
+    def __init__(self, path, wheel_ids, diagnostic_names: dict[str, tuple[str, ...]], n_steps: int,
+                 every_n_steps: int = 1, flush_every_rows: int = 50):
+        self.path = str(path)
+        self.n_steps = n_steps
+        self.every = max(1, int(every_n_steps))
+        self.flush_every = flush_every_rows
+        self.wheel_ids = list(wheel_ids)
+        self.extra = {w: tuple(d for d in diagnostic_names.get(w, ()) if d not in STANDARD_DIAGNOSTICS)
+                      for w in self.wheel_ids}
+        self._file = open(self.path, "w", newline="")
+        self._writer = None
+        self.rows = 0
+        self.sums = {w: {"sinkage_m": 0.0, "slip": 0.0, "wheel_load_N": 0.0} for w in self.wheel_ids}
+        self.samples = 0
+
+    def _header(self, master_row):
+        columns = ["time_s", *master_row]
+        for w in self.wheel_ids:
+            columns += [f"{w}.{c}" for c in (*_STATE_COLUMNS, *_WRENCH_COLUMNS, *STANDARD_DIAGNOSTICS)]
+            columns += [f"{w}.{d}" for d in self.extra[w]]
+        return columns
+
+    def on_step(self, n, t_s, states, results, master):
+        if n % self.every and n != self.n_steps:
+            return
+        master_row = master.observe()
+        if self._writer is None:
+            self._columns = self._header(master_row)
+            self._writer = csv.writer(self._file)
+            self._writer.writerow(self._columns)
+        row = [t_s, *master_row.values()]
+        for i, (w, state) in enumerate(zip(self.wheel_ids, states)):
+            result = results[i] if results else None
+            spin = float(state.angular_velocity_rad_per_s.dot(state.axle))
+            row += [*state.position_m, *state.velocity_m_per_s, spin]
+            if result is None:
+                row += [math.nan] * (len(_WRENCH_COLUMNS) + len(STANDARD_DIAGNOSTICS) + len(self.extra[w]))
+                continue
+            row += [*result.wrench.force_N, *result.wrench.torque_Nm]
+            diag = result.diagnostics
+            row += [diag.get(d, math.nan) for d in STANDARD_DIAGNOSTICS]
+            row += [diag.get(d, math.nan) for d in self.extra[w]]
+            for key in self.sums[w]:
+                value = diag.get(key, math.nan)
+                self.sums[w][key] += value
+        if results:
+            self.samples += 1
+        self._writer.writerow([f"{v:.10g}" for v in row])
+        self.rows += 1
+        if self.rows % self.flush_every == 0:
+            self._file.flush()
+
+    def means(self) -> dict[str, dict[str, float]]:
+        return {w: {k: (v / self.samples if self.samples else math.nan) for k, v in s.items()}
+                for w, s in self.sums.items()}
+
+    def close(self, error):
+        if not self._file.closed:
+            self._file.close()
+
+
+class ProgressBar:
+    """A one-line progress display on stderr (redrawn on a terminal, every 10 % otherwise)."""
+
+    def __init__(self, n_steps: int, end_time_s: float, stream=None, width: int = 30):
+        self.n_steps, self.end_time_s = n_steps, end_time_s
+        self.stream = stream or sys.stderr
+        self.width = width
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self._next_percent = 0
+        self._start = time.perf_counter()
+
+    def on_step(self, n, t_s, states, results, master):
+        percent = 100 * n // max(self.n_steps, 1)
+        if percent < self._next_percent:
+            return
+        self._next_percent = percent + (1 if self.tty else 10)
+        filled = self.width * percent // 100
+        elapsed = time.perf_counter() - self._start
+        line = f"[{'#' * filled}{'.' * (self.width - filled)}] {percent:3d}%  t={t_s:7.3f}/{self.end_time_s:g} s  wall {elapsed:6.1f} s"
+        self.stream.write(("\r" + line) if self.tty else (line + "\n"))
+        self.stream.flush()
+
+    def close(self, error):
+        if self.tty:
+            self.stream.write("\n")
+            self.stream.flush()

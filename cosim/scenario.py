@@ -1,0 +1,114 @@
+"""Composition root: a checked Scenario -> terrain, Exudyn master, slaves, observers -> a run on disk.
+
+This is the one place in ``cosim`` that knows the concrete master and slave packages; the core
+(contract, slave, terrain, orchestrator) does not import them.
+"""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+from importlib import metadata
+from pathlib import Path
+
+from .config import Scenario, TerrainSpec
+from .errors import CosimError
+from .orchestrator import FixedStepOrchestrator
+from .recorder import CsvRecorder, ProgressBar
+from .slave import SlaveProxy
+from .terrain import HeightField, flat_terrain, load_height_map, ramp_terrain
+
+
+def build_terrain(spec: TerrainSpec) -> HeightField:
+    if spec.type == "flat":
+        return flat_terrain(spec.x_range_m, spec.y_range_m, spec.spacing_m, spec.height_m, spec.soil)
+    if spec.type == "ramp":
+        return ramp_terrain(spec.x_range_m, spec.y_range_m, spec.spacing_m, spec.ramp_start_x_m,
+                            spec.ramp_angle_deg, spec.height_m, spec.soil)
+    try:
+        terrain = load_height_map(spec.file, spec.spacing_m, (spec.x_range_m[0], spec.y_range_m[0]), spec.soil)
+    except (OSError, ValueError) as exc:
+        raise CosimError(f"terrain.file: cannot read height map {spec.file}: {exc}") from None
+    terrain.heights += spec.height_m
+    return terrain
+
+
+def build_master(scenario: Scenario, terrain: HeightField):
+    from master import DriveParameters, ExudynRover, RoverParameters, SolverParameters, WheelParameters
+
+    wheels = tuple(WheelParameters(w.wheel_id, w.mount_position_m, drive=DriveParameters(**w.drive), **w.geometry)
+                   for w in scenario.wheels)
+    rover = RoverParameters(wheels=wheels, gravity_m_per_s2=scenario.gravity_m_per_s2, **scenario.rover)
+    sim = scenario.simulation
+    solver = SolverParameters(sim.master_substeps, sim.integrator, sim.spectral_radius)
+    for w in scenario.wheels:
+        x = rover.start_x_m + w.mount_position_m[0]
+        y = rover.start_y_m + w.mount_position_m[1]
+        if not terrain.contains(x, y):
+            raise CosimError(f"rover.wheels: wheel {w.wheel_id!r} starts at x={x:g} m, y={y:g} m, outside the "
+                             f"terrain (x in [{terrain.x_min_m:g}, {terrain.x_max_m:g}] m, y in "
+                             f"[{terrain.y_min_m:g}, {terrain.y_max_m:g}] m)")
+    return ExudynRover(rover, solver, terrain.height_at)
+
+
+def build_slaves(scenario: Scenario) -> list[SlaveProxy]:
+    from contact_slaves import make_slave
+
+    return [SlaveProxy(w.wheel_id, make_slave(w.contact), w.contact.type) for w in scenario.wheels]
+
+
+def _versions() -> dict[str, str]:
+    versions = {"python": platform.python_version()}
+    for package in ("rover-cosim", "numpy", "scipy", "exudyn", "numba", "fmpy", "PyYAML"):
+        try:
+            versions[package] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            versions[package] = "not installed"
+    return versions
+
+
+def run_scenario(scenario: Scenario, out_dir=None, progress: bool = True, extra_observers=()) -> dict:
+    """Run a scenario; stream the CSV into ``out_dir`` and write summary.json (also when it fails)."""
+    out = Path(out_dir or scenario.output_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    sim = scenario.simulation
+    terrain = build_terrain(scenario.terrain)
+    master = build_master(scenario, terrain)
+    slaves = build_slaves(scenario)
+    recorder = CsvRecorder(out / "timeseries.csv", master.wheel_ids,
+                           {s.wheel_id: s.diagnostic_names for s in slaves}, sim.n_steps, sim.record_every_steps)
+    observers = [recorder, *extra_observers]
+    if progress:
+        observers.append(ProgressBar(sim.n_steps, sim.end_time_s))
+    orchestrator = FixedStepOrchestrator(master, slaves, terrain, sim.communication_step_s, sim.n_steps,
+                                         sim.t0_s, observers)
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    error = None
+    try:
+        orchestrator.run()
+    except BaseException as exc:
+        error = exc
+        raise
+    finally:
+        wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+        simulated = orchestrator.steps_done * sim.communication_step_s
+        summary = {
+            "scenario": scenario.name,
+            "status": "ok" if error is None else "failed",
+            "error": None if error is None else str(error),
+            "simulated_time_s": simulated,
+            "steps": orchestrator.steps_done,
+            "wall_time_s": wall,
+            "cpu_time_s": cpu,
+            "cpu_per_sim": cpu / simulated if simulated > 0 else None,
+            "wheels": {w.wheel_id: {"contact": w.contact.type, **{f"mean_{k}": v for k, v in
+                                                                   recorder.means()[w.wheel_id].items()}}
+                       for w in scenario.wheels},
+            "outputs": {"timeseries": "timeseries.csv"},
+            "versions": _versions(),
+            "host": {"machine": platform.machine(), "cpus": os.cpu_count()},
+            "config": scenario.source,
+        }
+        (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
+    return summary

@@ -1,0 +1,167 @@
+"""The shared terrain: a height-field grid that every wheel sees and deformable tiers modify.
+
+Grid: node (i, j) sits at x = x_min_m + i*spacing_m, y = y_min_m + j*spacing_m and holds the surface
+height z (world frame, z up). ``heights`` has shape (nx, ny). Between nodes the surface is bilinear;
+``surface_at`` returns its height and upward unit normal.
+
+Write path (for SCM and other deforming tiers): during a communication step a slave only *stages*
+height changes (``stage_height_change``); the orchestrator calls ``commit`` once after all slaves
+have stepped. Staged blocks are applied in sorted owner order, so every slave of a step sees the same
+surface and the result does not depend on the order of the wheels.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._jit import njit
+
+
+@dataclass(frozen=True)
+class SoilParameters:
+    """Bekker-Wong / Mohr-Coulomb / Janosi-Hanamoto soil parameters, SI units in the names.
+
+    Defaults are the seed paper's Table 1 soil (DLR RMCS-13 simulant: k_c, k_phi, n, phi). Table 1
+    gives no cohesion, shear modulus or density; those defaults are the lunar nominal soil of Bekker
+    (1969, Apollo LRV design set: c = 170 Pa, K = 0.0178 m) and a loose granular bulk density of
+    1500 kg/m^3 (Wong 2008 quotes 1.5-1.7 t/m^3 for dry sands).
+    """
+
+    k_c_N_per_m_n1: float = 7075.0
+    k_phi_N_per_m_n2: float = 29850.0
+    n: float = 0.83
+    cohesion_Pa: float = 170.0
+    friction_angle_deg: float = 38.0
+    shear_modulus_K_m: float = 0.0178
+    density_kg_per_m3: float = 1500.0
+
+    @property
+    def friction_angle_rad(self) -> float:
+        return math.radians(self.friction_angle_deg)
+
+
+@njit
+def bilinear_surface(heights, x_min, y_min, spacing, x, y):
+    """Height and upward unit normal of the bilinear surface at (x, y); clamps to the grid edge."""
+    nx, ny = heights.shape
+    u = (x - x_min) / spacing
+    v = (y - y_min) / spacing
+    i = min(max(int(math.floor(u)), 0), nx - 2)
+    j = min(max(int(math.floor(v)), 0), ny - 2)
+    fu = min(max(u - i, 0.0), 1.0)
+    fv = min(max(v - j, 0.0), 1.0)
+    h00 = heights[i, j]
+    h10 = heights[i + 1, j]
+    h01 = heights[i, j + 1]
+    h11 = heights[i + 1, j + 1]
+    h = (h00 * (1.0 - fu) + h10 * fu) * (1.0 - fv) + (h01 * (1.0 - fu) + h11 * fu) * fv
+    dhdx = ((h10 - h00) * (1.0 - fv) + (h11 - h01) * fv) / spacing
+    dhdy = ((h01 - h00) * (1.0 - fu) + (h11 - h10) * fu) / spacing
+    norm = math.sqrt(dhdx * dhdx + dhdy * dhdy + 1.0)
+    return h, -dhdx / norm, -dhdy / norm, 1.0 / norm
+
+
+class HeightField:
+    """A regular height-field grid with bilinear queries and a staged write path."""
+
+    def __init__(self, x_min_m: float, y_min_m: float, spacing_m: float, heights: np.ndarray,
+                 soil: SoilParameters | None = None):
+        heights = np.ascontiguousarray(heights, dtype=np.float64)
+        if heights.ndim != 2 or heights.shape[0] < 2 or heights.shape[1] < 2:
+            raise ValueError(f"terrain heights need shape (nx>=2, ny>=2), got {heights.shape}")
+        if not spacing_m > 0:
+            raise ValueError(f"terrain spacing_m must be > 0, got {spacing_m}")
+        if not np.all(np.isfinite(heights)):
+            raise ValueError("terrain heights contain NaN or infinite values")
+        self.x_min_m = float(x_min_m)
+        self.y_min_m = float(y_min_m)
+        self.spacing_m = float(spacing_m)
+        self.heights = heights
+        self.soil = soil or SoilParameters()
+        self._staged: dict[str, list[tuple[int, int, np.ndarray]]] = {}
+
+    # -- geometry -------------------------------------------------------------------------------
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.heights.shape
+
+    @property
+    def x_max_m(self) -> float:
+        return self.x_min_m + (self.heights.shape[0] - 1) * self.spacing_m
+
+    @property
+    def y_max_m(self) -> float:
+        return self.y_min_m + (self.heights.shape[1] - 1) * self.spacing_m
+
+    def contains(self, x: float, y: float, margin_m: float = 0.0) -> bool:
+        return (self.x_min_m + margin_m <= x <= self.x_max_m - margin_m
+                and self.y_min_m + margin_m <= y <= self.y_max_m - margin_m)
+
+    def node_coordinates(self) -> tuple[np.ndarray, np.ndarray]:
+        nx, ny = self.heights.shape
+        return (self.x_min_m + self.spacing_m * np.arange(nx), self.y_min_m + self.spacing_m * np.arange(ny))
+
+    # -- queries --------------------------------------------------------------------------------
+    def surface_at(self, x: float, y: float) -> tuple[float, np.ndarray]:
+        """Height (m) and upward unit normal of the surface at (x, y)."""
+        h, nx_, ny_, nz_ = bilinear_surface(self.heights, self.x_min_m, self.y_min_m, self.spacing_m,
+                                            float(x), float(y))
+        return h, np.array([nx_, ny_, nz_])
+
+    def height_at(self, x: float, y: float) -> float:
+        return self.surface_at(x, y)[0]
+
+    # -- staged write path ----------------------------------------------------------------------
+    def stage_height_change(self, owner: str, i0: int, j0: int, delta_m: np.ndarray) -> None:
+        """Stage adding ``delta_m`` (a block) to the heights at nodes [i0:i0+a, j0:j0+b]."""
+        delta_m = np.asarray(delta_m, dtype=np.float64)
+        a, b = delta_m.shape
+        nx, ny = self.heights.shape
+        if i0 < 0 or j0 < 0 or i0 + a > nx or j0 + b > ny:
+            raise ValueError(f"staged block of {owner!r} at ({i0},{j0}) size {a}x{b} leaves the {nx}x{ny} grid")
+        self._staged.setdefault(owner, []).append((i0, j0, delta_m.copy()))
+
+    @property
+    def has_staged_changes(self) -> bool:
+        return bool(self._staged)
+
+    def commit(self) -> None:
+        """Apply all staged changes, owner by owner in sorted order, then clear the stage."""
+        for owner in sorted(self._staged):
+            for i0, j0, delta in self._staged[owner]:
+                self.heights[i0:i0 + delta.shape[0], j0:j0 + delta.shape[1]] += delta
+        self._staged.clear()
+
+
+# -- builders --------------------------------------------------------------------------------------
+def _grid(x_range_m, y_range_m, spacing_m):
+    nx = int(round((x_range_m[1] - x_range_m[0]) / spacing_m)) + 1
+    ny = int(round((y_range_m[1] - y_range_m[0]) / spacing_m)) + 1
+    xs = x_range_m[0] + spacing_m * np.arange(nx)
+    ys = y_range_m[0] + spacing_m * np.arange(ny)
+    return xs, ys
+
+
+def flat_terrain(x_range_m, y_range_m, spacing_m, height_m=0.0, soil=None) -> HeightField:
+    xs, ys = _grid(x_range_m, y_range_m, spacing_m)
+    return HeightField(xs[0], ys[0], spacing_m, np.full((xs.size, ys.size), float(height_m)), soil)
+
+
+def ramp_terrain(x_range_m, y_range_m, spacing_m, ramp_start_x_m, angle_deg, height_m=0.0,
+                 soil=None) -> HeightField:
+    """Flat at ``height_m`` up to ``ramp_start_x_m``, then rising at ``angle_deg`` in +x."""
+    xs, ys = _grid(x_range_m, y_range_m, spacing_m)
+    profile = height_m + np.maximum(xs - ramp_start_x_m, 0.0) * math.tan(math.radians(angle_deg))
+    return HeightField(xs[0], ys[0], spacing_m, np.repeat(profile[:, None], ys.size, axis=1), soil)
+
+
+def load_height_map(path, spacing_m, origin_m=(0.0, 0.0), soil=None) -> HeightField:
+    """Heights from a .npy file or a whitespace/comma separated text file, rows along x."""
+    path = str(path)
+    if path.endswith(".npy"):
+        heights = np.load(path, allow_pickle=False)
+    else:
+        heights = np.loadtxt(path, delimiter="," if path.endswith(".csv") else None, ndmin=2)
+    return HeightField(origin_m[0], origin_m[1], spacing_m, heights, soil)

@@ -1,0 +1,280 @@
+"""The Exudyn rover: a chassis and N wheels on revolute joints, built from plain parameters.
+
+Model (world frame of cosim.contract: z up, x forward, y left):
+
+* chassis: a rigid box (mass, size) whose centre starts at (start_x, start_y, z0), z0 chosen so that
+  the lowest wheel rim point is ``clearance_m`` above the terrain; optionally held in the x-z plane
+  (``planar``, for single-track models) or fixed to the ground (``fixed_chassis``, benchmarks);
+* wheels: rigid cylinders (axis y), each on a revolute joint about the chassis y axis at its mounting
+  point (chassis frame offsets);
+* drive: per wheel a torsional spring-damper between chassis and wheel used as a velocity servo,
+  torque = gain (omega_set - omega), evaluated implicitly by the solver (stable for any gain). Its
+  torque limit is enforced once per communication step: when the unsaturated torque would exceed the
+  limit the servo is replaced by a constant torque of the limit until it is back in range. Torque
+  mode applies a constant torque; free mode none. The reaction acts on the chassis;
+* contact: one force and one torque load per wheel at the wheel centre (world frame), created once
+  and updated once per communication step with SetLoadParameter, never a Python function evaluated
+  inside Newton iterations.
+
+Stepping: Exudyn's solver owns the integration loop; a pre-step function calls back the orchestrator
+at every communication point (every ``substeps`` solver steps). Measured here: 22 us per step for the
+two-wheel rover, against 112 us when re-initialising the solver for each macro step
+(InitializeSolverInitialConditions + SolveSteps, the gym-interface pattern), so the callback form
+is what makes a 1 ms co-simulation step cheap. Time still comes from the orchestrator's integer step
+counter; the callback checks that Exudyn's time agrees.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+import exudyn as exu
+from exudyn.utilities import InertiaCuboid, InertiaCylinder, MarkerBodyRigid, LoadForceVector, \
+    LoadTorqueVector, ObjectConnectorTorsionalSpringDamper, RotationMatrixX
+
+from cosim.contract import WheelSpec, WheelState
+from cosim.errors import SimulationError
+
+_OUT = exu.OutputVariableType
+_AXLE_Z_TO_Y = RotationMatrixX(-math.pi / 2)  # torsional connectors act about their local z axis
+# Lie-group rotation-vector nodes: no Euler-parameter constraint, measured 22 us per solver step for the
+# two-wheel rover against 34 us with Euler parameters (benchmarks/), and no singularity as wheels spin.
+_NODE_TYPE = exu.NodeType.RotationRotationVector
+
+
+@dataclass(frozen=True)
+class DriveParameters:
+    mode: str = "velocity"  # velocity | torque | free
+    angular_velocity_rad_per_s: float = 1.0
+    torque_limit_Nm: float = 30.0
+    servo_gain_Nm_s_per_rad: float = 200.0
+    torque_Nm: float = 0.0  # torque mode: constant drive torque about the axle
+
+
+@dataclass(frozen=True)
+class WheelParameters:
+    wheel_id: str
+    mount_position_m: tuple[float, float, float]  # in the chassis frame, from the chassis centre
+    radius_m: float = 0.125
+    width_m: float = 0.125
+    mass_kg: float = 2.0
+    grouser_count: int = 12
+    grouser_height_m: float = 0.010
+    drive: DriveParameters = field(default_factory=DriveParameters)
+
+
+@dataclass(frozen=True)
+class RoverParameters:
+    wheels: tuple[WheelParameters, ...]
+    chassis_mass_kg: float = 46.0
+    chassis_size_m: tuple[float, float, float] = (0.6, 0.3, 0.1)
+    start_x_m: float = 0.5
+    start_y_m: float = 0.0
+    clearance_m: float = 0.0
+    initial_speed_m_per_s: float = 0.0
+    fixed_chassis: bool = False
+    # Keep the chassis in the x-z plane (no lateral motion, roll or yaw): the paper's two-wheel single
+    # track stands for one side of a symmetric rover and is, on its own, a bicycle that falls over.
+    planar: bool = False
+    gravity_m_per_s2: float = 9.81
+
+    @property
+    def total_mass_kg(self) -> float:
+        return self.chassis_mass_kg + sum(w.mass_kg for w in self.wheels)
+
+
+@dataclass(frozen=True)
+class SolverParameters:
+    substeps: int = 1
+    integrator: str = "generalized_alpha"  # generalized_alpha | trapezoidal
+    spectral_radius: float = 0.8
+
+
+class _Drive:
+    """One wheel's servo: holds the Exudyn connector and its saturation state."""
+
+    def __init__(self, mbs, connector, params: DriveParameters):
+        self.mbs, self.connector, self.params = mbs, connector, params
+        self.saturated = None
+        if params.mode == "torque":
+            self._set(0.0, params.torque_Nm)
+        elif params.mode == "free":
+            self._set(0.0, 0.0)
+        else:
+            self._set(params.servo_gain_Nm_s_per_rad, 0.0)
+
+    def _set(self, gain, constant_torque_on_wheel):
+        self.mbs.SetObjectParameter(self.connector, "damping", gain)
+        # connector torque acts on marker 1 (wheel) with the opposite sign
+        self.mbs.SetObjectParameter(self.connector, "torque", -constant_torque_on_wheel)
+
+    def update(self) -> None:
+        """Switch between servo and saturated torque from the wheel's spin relative to the chassis."""
+        p = self.params
+        relative_spin = float(self.mbs.GetObjectOutput(self.connector, _OUT.AngularVelocityLocal))
+        wanted = p.servo_gain_Nm_s_per_rad * (p.angular_velocity_rad_per_s - relative_spin)
+        saturated = None if abs(wanted) <= p.torque_limit_Nm else math.copysign(p.torque_limit_Nm, wanted)
+        if saturated != self.saturated:
+            self._set(p.servo_gain_Nm_s_per_rad if saturated is None else 0.0, saturated or 0.0)
+            self.saturated = saturated
+
+    def torque_on_wheel(self) -> float:
+        return -float(self.mbs.GetObjectOutput(self.connector, _OUT.TorqueLocal))
+
+
+class ExudynRover:
+    """The master: builds the rover, exposes wheel states, applies wrenches, advances time."""
+
+    def __init__(self, params: RoverParameters, solver: SolverParameters, ground_height):
+        self.params, self.solver_params = params, solver
+        self.wheel_ids = [w.wheel_id for w in params.wheels]
+        self.SC = exu.SystemContainer()
+        self.mbs = self.SC.AddSystem()
+        self._build(ground_height)
+
+    # -- model -----------------------------------------------------------------------------------
+    def _build(self, ground_height):
+        p, mbs = self.params, self.mbs
+        gravity = [0.0, 0.0, -p.gravity_m_per_s2]
+        centre_z = max(ground_height(p.start_x_m + w.mount_position_m[0], p.start_y_m + w.mount_position_m[1])
+                       + w.radius_m + p.clearance_m - w.mount_position_m[2] for w in p.wheels)
+        centre = np.array([p.start_x_m, p.start_y_m, centre_z])
+        v0 = [p.initial_speed_m_per_s, 0.0, 0.0]
+        chassis_density = p.chassis_mass_kg / float(np.prod(p.chassis_size_m))
+        self.chassis = mbs.CreateRigidBody(inertia=InertiaCuboid(chassis_density, list(p.chassis_size_m)),
+                                           referencePosition=list(centre), initialVelocity=v0, gravity=gravity,
+                                           nodeType=_NODE_TYPE)
+        self.chassis_node = mbs.GetObject(self.chassis)["nodeNumber"]
+        if p.fixed_chassis or p.planar:
+            locked = [1, 1, 1, 1, 1, 1] if p.fixed_chassis else [0, 1, 0, 1, 0, 1]
+            mbs.CreateGenericJoint(itemNumbers=[mbs.CreateGround(), self.chassis], position=list(centre),
+                                   constrainedAxes=locked, useGlobalFrame=True)
+        self.wheel_nodes, self.force_loads, self.torque_loads, self.drives = [], [], [], []
+        for w in p.wheels:
+            mount = centre + np.array(w.mount_position_m)
+            volume = math.pi * w.radius_m ** 2 * w.width_m
+            body = mbs.CreateRigidBody(
+                inertia=InertiaCylinder(w.mass_kg / volume, w.width_m, w.radius_m, axis=1),
+                referencePosition=list(mount), initialVelocity=v0,
+                initialAngularVelocity=[0.0, p.initial_speed_m_per_s / w.radius_m, 0.0], gravity=gravity,
+                nodeType=_NODE_TYPE)
+            mbs.CreateRevoluteJoint(itemNumbers=[self.chassis, body], position=list(mount), axis=[0, 1, 0],
+                                    useGlobalFrame=True)
+            centre_marker = mbs.AddMarker(MarkerBodyRigid(bodyNumber=body, localPosition=[0.0, 0.0, 0.0]))
+            self.force_loads.append(mbs.AddLoad(LoadForceVector(markerNumber=centre_marker, loadVector=[0, 0, 0])))
+            self.torque_loads.append(mbs.AddLoad(LoadTorqueVector(markerNumber=centre_marker, loadVector=[0, 0, 0])))
+            on_chassis = mbs.AddMarker(MarkerBodyRigid(
+                bodyNumber=self.chassis, localHT=exu.HT(rotation=_AXLE_Z_TO_Y, translation=list(w.mount_position_m))))
+            on_wheel = mbs.AddMarker(MarkerBodyRigid(bodyNumber=body, localHT=exu.HT(rotation=_AXLE_Z_TO_Y,
+                                                                                     translation=[0, 0, 0])))
+            connector = mbs.AddObject(ObjectConnectorTorsionalSpringDamper(
+                markerNumbers=[on_chassis, on_wheel], velocityOffset=w.drive.angular_velocity_rad_per_s))
+            self.drives.append(_Drive(mbs, connector, w.drive))
+            self.wheel_nodes.append(mbs.GetObject(body)["nodeNumber"])
+        mbs.Assemble()
+
+    def wheel_specs(self) -> list[WheelSpec]:
+        p = self.params
+        share = p.total_mass_kg / len(p.wheels)
+        return [WheelSpec(w.wheel_id, w.radius_m, w.width_m, w.mass_kg, w.grouser_count, w.grouser_height_m,
+                          supported_mass_kg=share, gravity_m_per_s2=p.gravity_m_per_s2) for w in p.wheels]
+
+    # -- coupling --------------------------------------------------------------------------------
+    def wheel_states(self, t_s: float) -> list[WheelState]:
+        get = self.mbs.GetNodeOutput
+        return [WheelState(wid, t_s, np.asarray(get(node, _OUT.Position)),
+                           np.asarray(get(node, _OUT.RotationMatrix)).reshape(3, 3),
+                           np.asarray(get(node, _OUT.Velocity)), np.asarray(get(node, _OUT.AngularVelocity)))
+                for wid, node in zip(self.wheel_ids, self.wheel_nodes)]
+
+    def apply_wrenches(self, wrenches) -> None:
+        set_load = self.mbs.SetLoadParameter
+        for force_load, torque_load, wrench in zip(self.force_loads, self.torque_loads, wrenches):
+            set_load(force_load, "loadVector", wrench.force_N)
+            set_load(torque_load, "loadVector", wrench.torque_Nm)
+
+    def _update_drives(self) -> None:
+        for drive in self.drives:
+            if drive.params.mode == "velocity":
+                drive.update()
+
+    def observe(self) -> dict[str, float]:
+        """Chassis state and drive torques for the recorder (SI units in the names)."""
+        get = self.mbs.GetNodeOutput
+        pos = get(self.chassis_node, _OUT.Position)
+        vel = get(self.chassis_node, _OUT.Velocity)
+        row = {"chassis.x_m": pos[0], "chassis.y_m": pos[1], "chassis.z_m": pos[2],
+               "chassis.vx_m_per_s": vel[0], "chassis.vy_m_per_s": vel[1], "chassis.vz_m_per_s": vel[2],
+               "chassis.speed_m_per_s": float(np.linalg.norm(vel))}
+        for wid, drive in zip(self.wheel_ids, self.drives):
+            row[f"{wid}.drive_torque_Nm"] = drive.torque_on_wheel()
+        return row
+
+    # -- time --------------------------------------------------------------------------------------
+    def advance(self, t0_s: float, step_s: float, n_steps: int, at_communication_point) -> None:
+        """Integrate over n_steps communication steps, calling ``at_communication_point(n)`` at each t_n.
+
+        The solver step is step_s / substeps; wrenches applied in the callback are held over the step.
+        """
+        substeps = self.solver_params.substeps
+        solver_step = step_s / substeps
+        settings = self._settings(t0_s, step_s, n_steps)
+        calls = [0]
+        failure = []
+
+        def pre_step(mbs, t):
+            k = calls[0]
+            calls[0] += 1
+            if k % substeps:
+                return True
+            n = k // substeps
+            # Exudyn calls the pre-step function with the time the step ends at; the state is still t_n
+            expected_end = t0_s + (k + 1) * solver_step
+            if abs(t - expected_end) > 1e-9 * max(1.0, abs(expected_end)):
+                failure.append(SimulationError(f"Exudyn step ending at {t:.9g} s differs from the step counter's "
+                                               f"{expected_end:.9g} s (step {n}); the solver must not adapt its step"))
+                return False
+            try:
+                self._update_drives()
+                at_communication_point(n)
+            except BaseException as exc:  # handed back to the caller after the solver returns
+                failure.append(exc)
+                return False
+            return True
+
+        self.mbs.SetPreStepUserFunction(pre_step)
+        try:
+            ok = self.mbs.SolveDynamic(settings, solverType=exu.DynamicSolverType.GeneralizedAlpha,
+                                       showHints=False, showCausingItems=False)
+        except Exception as exc:
+            if failure:
+                raise failure[0] from None
+            raise SimulationError(f"Exudyn solver failed near t={t0_s + calls[0] * solver_step:.6g} s: {exc}") from None
+        finally:
+            self.mbs.SetPreStepUserFunction(0)
+        if failure:
+            raise failure[0]
+        if not ok or calls[0] < n_steps * substeps:
+            raise SimulationError(f"Exudyn solver stopped at t={t0_s + calls[0] * solver_step:.6g} s "
+                                  f"(Newton did not converge)")
+
+    def _settings(self, t0_s, step_s, n_steps):
+        s = exu.SimulationSettings()
+        ti = s.timeIntegration
+        ti.startTime = t0_s
+        ti.endTime = t0_s + n_steps * step_s
+        ti.numberOfSteps = n_steps * self.solver_params.substeps
+        ti.verboseMode = 0
+        ti.adaptiveStep = False
+        ti.newton.useModifiedNewton = True
+        ti.generalizedAlpha.spectralRadius = self.solver_params.spectral_radius
+        if self.solver_params.integrator == "trapezoidal":
+            ti.generalizedAlpha.useNewmark = True
+            ti.generalizedAlpha.useIndex2Constraints = True
+        s.solutionSettings.writeSolutionToFile = False
+        s.solutionSettings.sensorsWritePeriod = 1e9
+        s.displayComputationTime = False
+        s.displayStatistics = False
+        return s
