@@ -24,12 +24,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from cosim.contract import StepResult, Wrench
 from cosim.slave import ContactSlave
 from cosim.terrain import SoilParameters
 from cosim._jit import njit
 
-from .geometry import ContactFrame, slip_ratio
+from .geometry import contact_kinematics, local_to_world_wrench, slip_ratio
 
 QUADRATURE_POINTS = 24  # per arc region (midpoint rule)
 
@@ -154,8 +156,64 @@ class BekkerParameters:
     grousers: bool = True
 
 
+@njit
+def lateral_force(load, contact_length, width, v_lateral, speed, cohesion, phi_rad, K, eps):
+    """Janosi-Hanamoto side force from the side-slip displacement along the contact length."""
+    if contact_length <= 0.0:
+        return 0.0
+    side_displacement = contact_length * v_lateral / max(speed, eps)
+    tau_max = cohesion * contact_length * width + load * math.tan(phi_rad)
+    return -math.copysign(tau_max * (1.0 - math.exp(-abs(side_displacement) / K)), side_displacement)
+
+
+# Layout of the packed parameter vector handed to the compiled step (set up once per wheel).
+_PARAMS = ("radius_m", "width_m", "k_c", "k_phi", "n", "cohesion_Pa", "phi_rad", "K_m", "a0", "a1", "rebound",
+           "damping_N_s_per_m", "eps_m_per_s", "grouser_count", "grouser_height_m", "unit_weight_N_per_m3")
+
+
+@njit
+def bekker_wheel_step(centre, rotation, velocity, omega, heights, x_min, y_min, spacing, p):
+    """One single-point Bekker evaluation: wheel state + terrain -> (force, torque, diagnostics).
+
+    ``p`` is packed as in _PARAMS. Diagnostics: sinkage, slip, load, contact area, drawbar pull,
+    grouser thrust, entry angle (the order of BekkerSlave.diagnostic_names).
+    """
+    radius, width = p[0], p[1]
+    axle = np.ascontiguousarray(rotation[:, 1])
+    sinkage, points, e_x, e_z, _, v_forward, v_normal, v_lateral, spin = contact_kinematics(
+        centre, axle, velocity, omega, radius, width, heights, x_min, y_min, spacing)
+    diagnostics = np.zeros(7)
+    if sinkage <= 0.0:
+        return np.zeros(3), np.zeros(3), diagnostics
+    eps = p[12]
+    slip = slip_ratio(spin, radius, v_forward, eps)
+    speed = max(abs(spin * radius), abs(v_forward))
+    mobilization = min(1.0, speed / eps)
+    pull, load, resist, theta1, theta2 = wheel_arc_forces(sinkage, slip, radius, width, p[2], p[3], p[4], p[5], p[6],
+                                                          p[7], p[8], p[9], p[10], mobilization)
+    # grouser 0 sits along the body x axis; its angle from straight down, positive towards the front
+    body_x = rotation[:, 0]
+    spin_angle = math.atan2(body_x[0] * e_x[0] + body_x[1] * e_x[1] + body_x[2] * e_x[2],
+                            -(body_x[0] * e_z[0] + body_x[1] * e_z[1] + body_x[2] * e_z[2]))
+    thrust, grouser_torque = grouser_thrust(sinkage, spin_angle, slip, radius, width, int(p[13]), p[14], theta1,
+                                            theta2, p[15], p[5], p[6], p[7], mobilization)
+    load = max(0.0, load - p[11] * v_normal)
+    contact_length = radius * (math.sin(theta1) - math.sin(theta2))
+    lateral = lateral_force(load, contact_length, width, v_lateral, speed, p[5], p[6], p[7], eps)
+    force, torque = local_to_world_wrench(e_x, e_z, axle, pull + thrust, load, lateral, -(resist + grouser_torque),
+                                          radius - 0.5 * sinkage)
+    diagnostics[0] = sinkage
+    diagnostics[1] = slip
+    diagnostics[2] = load
+    diagnostics[3] = contact_length * width
+    diagnostics[4] = pull + thrust
+    diagnostics[5] = thrust
+    diagnostics[6] = theta1
+    return force, torque, diagnostics
+
+
 class BekkerSlave(ContactSlave):
-    """Single-point Bekker contact on the shared terrain surface."""
+    """Single-point Bekker contact on the shared terrain surface (which SCM wheels may have deformed)."""
 
     diagnostic_names = ("sinkage_m", "slip", "wheel_load_N", "contact_area_m2", "drawbar_pull_N",
                         "grouser_thrust_N", "entry_angle_rad")
@@ -166,48 +224,21 @@ class BekkerSlave(ContactSlave):
 
     def setup(self, wheel, terrain):
         super().setup(wheel, terrain)
-        self.soil = self.soil_override or terrain.soil
-        self.unit_weight_N_per_m3 = self.soil.density_kg_per_m3 * wheel.gravity_m_per_s2
+        soil, p = self.soil_override or terrain.soil, self.params
+        self.soil = soil
+        values = dict(radius_m=wheel.radius_m, width_m=wheel.width_m, k_c=soil.k_c_N_per_m_n1,
+                      k_phi=soil.k_phi_N_per_m_n2, n=soil.n, cohesion_Pa=soil.cohesion_Pa,
+                      phi_rad=soil.friction_angle_rad, K_m=soil.shear_modulus_K_m, a0=p.theta_m_a0, a1=p.theta_m_a1,
+                      rebound=p.rebound_ratio, damping_N_s_per_m=p.normal_damping_N_s_per_m,
+                      eps_m_per_s=p.slip_speed_eps_m_per_s,
+                      grouser_count=wheel.grouser_count if p.grousers else 0,
+                      grouser_height_m=wheel.grouser_height_m,
+                      unit_weight_N_per_m3=soil.density_kg_per_m3 * wheel.gravity_m_per_s2)
+        self.packed = np.array([values[name] for name in _PARAMS], dtype=float)
 
     def do_step(self, t_s, step_s, state):
-        w, soil, p = self.wheel, self.soil, self.params
-        frame = ContactFrame(state, w.radius_m, w.width_m, self.terrain)
-        if frame.sinkage_m <= 0.0:
-            return StepResult(Wrench(), dict.fromkeys(self.diagnostic_names, 0.0))
-        slip = slip_ratio(frame.spin_rad_per_s, w.radius_m, frame.v_forward, p.slip_speed_eps_m_per_s)
-        speed = max(abs(frame.spin_rad_per_s * w.radius_m), abs(frame.v_forward))
-        mobilization = min(1.0, speed / p.slip_speed_eps_m_per_s)
-        pull, load, resist, theta1, theta2 = wheel_arc_forces(
-            frame.sinkage_m, slip, w.radius_m, w.width_m, soil.k_c_N_per_m_n1, soil.k_phi_N_per_m_n2, soil.n,
-            soil.cohesion_Pa, soil.friction_angle_rad, soil.shear_modulus_K_m, p.theta_m_a0, p.theta_m_a1,
-            p.rebound_ratio, mobilization)
-        thrust = grouser_torque = 0.0
-        if p.grousers:
-            thrust, grouser_torque = grouser_thrust(
-                frame.sinkage_m, self._spin_angle(state, frame), slip, w.radius_m, w.width_m, w.grouser_count,
-                w.grouser_height_m, theta1, theta2, self.unit_weight_N_per_m3, soil.cohesion_Pa,
-                soil.friction_angle_rad, soil.shear_modulus_K_m, mobilization)
-        load = max(0.0, load - p.normal_damping_N_s_per_m * frame.v_normal)
-        contact_length = w.radius_m * (math.sin(theta1) - math.sin(theta2))
-        lateral = self._lateral_force(frame, load, contact_length, speed)
-        force, torque = frame.wrench_from_local(pull + thrust, load, lateral, -(resist + grouser_torque),
-                                                w.radius_m - 0.5 * frame.sinkage_m)
-        return StepResult(Wrench(force, torque), {
-            "sinkage_m": frame.sinkage_m, "slip": slip, "wheel_load_N": load,
-            "contact_area_m2": contact_length * w.width_m, "drawbar_pull_N": pull + thrust,
-            "grouser_thrust_N": thrust, "entry_angle_rad": theta1})
-
-    def _spin_angle(self, state, frame):
-        """Angle of the wheel body's x axis from straight down, about the axle (grouser 0's position)."""
-        body_x = state.rotation[:, 0]
-        return math.atan2(float(body_x.dot(frame.e_x)), float(-body_x.dot(frame.e_z)))
-
-    def _lateral_force(self, frame, load, contact_length, speed):
-        soil = self.soil
-        if contact_length <= 0.0:
-            return 0.0
-        side_displacement = contact_length * frame.v_lateral / max(speed, self.params.slip_speed_eps_m_per_s)
-        tau_max = soil.cohesion_Pa * contact_length * self.wheel.width_m + load * math.tan(soil.friction_angle_rad)
-        return -math.copysign(tau_max * (1.0 - math.exp(-abs(side_displacement) / soil.shear_modulus_K_m)),
-                              side_displacement)
-
+        tr = self.terrain
+        force, torque, diagnostics = bekker_wheel_step(
+            state.position_m, state.rotation, state.velocity_m_per_s, state.angular_velocity_rad_per_s, tr.heights,
+            tr.x_min_m, tr.y_min_m, tr.spacing_m, self.packed)
+        return StepResult(Wrench(force, torque), dict(zip(self.diagnostic_names, diagnostics.tolist())))

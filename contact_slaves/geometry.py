@@ -84,7 +84,7 @@ def wheel_contact(cx, cy, cz, ax, ay, az, radius, width, heights, x_min, y_min, 
 
 
 @njit
-def _cross(a, b):
+def cross3(a, b):
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
@@ -99,7 +99,7 @@ def contact_kinematics(centre, axle, velocity, omega, radius, width, heights, x_
     dot = nx * axle[0] + ny * axle[1] + nz * axle[2]
     e_z = np.array([nx - dot * axle[0], ny - dot * axle[1], nz - dot * axle[2]])
     e_z /= math.sqrt(e_z[0] ** 2 + e_z[1] ** 2 + e_z[2] ** 2)
-    e_x = _cross(axle, e_z)
+    e_x = cross3(axle, e_z)
     v_forward = velocity[0] * e_x[0] + velocity[1] * e_x[1] + velocity[2] * e_x[2]
     v_normal = velocity[0] * e_z[0] + velocity[1] * e_z[1] + velocity[2] * e_z[2]
     v_lateral = velocity[0] * axle[0] + velocity[1] * axle[1] + velocity[2] * axle[2]
@@ -115,7 +115,7 @@ def local_to_world_wrench(e_x, e_z, axle, forward_N, normal_N, lateral_N, spin_t
     (along -e_z), so it also tilts the wheel about e_x.
     """
     force = forward_N * e_x + normal_N * e_z + lateral_N * axle
-    torque = spin_torque_Nm * axle + _cross(-lever_arm_m * e_z, lateral_N * axle)
+    torque = spin_torque_Nm * axle + cross3(-lever_arm_m * e_z, lateral_N * axle)
     return force, torque
 
 
@@ -137,7 +137,8 @@ class ContactFrame:
                                      spin_torque_Nm, lever_arm_m)
 
 
-def slip_ratio(spin_rad_per_s: float, radius_m: float, v_forward: float, eps_m_per_s: float) -> float:
+@njit
+def slip_ratio(spin_rad_per_s, radius_m, v_forward, eps_m_per_s):
     """Longitudinal slip in [-1, 1]: (wR - v)/wR when driving, (wR - v)/v when braking (Wong)."""
     circumferential = spin_rad_per_s * radius_m
     reference = max(abs(circumferential), abs(v_forward), eps_m_per_s)

@@ -19,7 +19,9 @@ import numpy as np
 from cosim.contract import StepResult, Wrench
 from cosim.slave import ContactSlave
 
-from .geometry import ContactFrame, slip_ratio
+from cosim._jit import njit
+
+from .geometry import cross3, contact_kinematics, slip_ratio
 
 
 @dataclass(frozen=True)
@@ -31,6 +33,7 @@ class PenaltyParameters:
     slip_speed_eps_m_per_s: float = 1e-3
 
 
+@njit
 def penalty_normal_force(penetration_m, penetration_rate_m_per_s, stiffness, damping):
     """Spring-damper normal force; never pulls (F_n >= 0)."""
     if penetration_m <= 0.0:
@@ -38,16 +41,41 @@ def penalty_normal_force(penetration_m, penetration_rate_m_per_s, stiffness, dam
     return max(0.0, stiffness * penetration_m + damping * penetration_rate_m_per_s)
 
 
+@njit
 def regularized_coulomb(normal_force_N, tangential_velocity, mu, v_reg):
     """Friction force vector opposing ``tangential_velocity``, magnitude -> mu F_n for |v| >> v_reg."""
-    speed = math.sqrt(float(tangential_velocity.dot(tangential_velocity)))
-    return -mu * normal_force_N * tangential_velocity / math.sqrt(speed * speed + v_reg * v_reg)
+    speed2 = tangential_velocity[0] ** 2 + tangential_velocity[1] ** 2 + tangential_velocity[2] ** 2
+    return -mu * normal_force_N * tangential_velocity / math.sqrt(speed2 + v_reg * v_reg)
 
 
-def contact_point_velocity(state, frame, radius_m):
-    """Velocity of the rim point in contact and its lever arm from the centre."""
-    lever = -(radius_m - frame.sinkage_m) * frame.e_z
-    return state.velocity_m_per_s + np.cross(state.angular_velocity_rad_per_s, lever), lever
+@njit
+def rim_point_velocity(velocity, omega, e_z, sinkage, radius):
+    """Velocity of the rim point in contact, its tangential part and its lever arm from the centre."""
+    lever = -(radius - sinkage) * e_z
+    v_point = velocity + cross3(omega, lever)
+    v_normal = v_point[0] * e_z[0] + v_point[1] * e_z[1] + v_point[2] * e_z[2]
+    return v_point - v_normal * e_z, lever
+
+
+@njit
+def penalty_wheel_step(centre, rotation, velocity, omega, heights, x_min, y_min, spacing, radius, width, step_s,
+                       stiffness, damping, mu, v_reg, eps):
+    """Penalty contact: wheel state + terrain -> (force, torque, [sinkage, slip, load, friction])."""
+    axle = np.ascontiguousarray(rotation[:, 1])
+    sinkage, points, e_x, e_z, _, v_forward, v_normal, v_lateral, spin = contact_kinematics(
+        centre, axle, velocity, omega, radius, width, heights, x_min, y_min, spacing)
+    rate = -v_normal
+    normal = penalty_normal_force(sinkage + 0.5 * step_s * rate, rate, stiffness, damping)
+    diagnostics = np.zeros(4)
+    diagnostics[0] = max(sinkage, 0.0)
+    diagnostics[1] = slip_ratio(spin, radius, v_forward, eps)
+    if normal == 0.0:
+        return np.zeros(3), np.zeros(3), diagnostics
+    v_tangential, lever = rim_point_velocity(velocity, omega, e_z, sinkage, radius)
+    friction = regularized_coulomb(normal, v_tangential, mu, v_reg)
+    diagnostics[2] = normal
+    diagnostics[3] = math.sqrt(friction[0] ** 2 + friction[1] ** 2 + friction[2] ** 2)
+    return normal * e_z + friction, cross3(lever, friction), diagnostics
 
 
 class PenaltySlave(ContactSlave):
@@ -57,20 +85,9 @@ class PenaltySlave(ContactSlave):
         self.params = params or PenaltyParameters()
 
     def do_step(self, t_s, step_s, state):
-        p, radius = self.params, self.wheel.radius_m
-        frame = ContactFrame(state, radius, self.wheel.width_m, self.terrain)
-        rate = -frame.v_normal
-        mid_step_penetration = frame.sinkage_m + 0.5 * step_s * rate
-        normal = penalty_normal_force(mid_step_penetration, rate, p.stiffness_N_per_m, p.damping_N_s_per_m)
-        slip = slip_ratio(frame.spin_rad_per_s, radius, frame.v_forward, p.slip_speed_eps_m_per_s)
-        if normal == 0.0:
-            return StepResult(Wrench(), {"sinkage_m": max(frame.sinkage_m, 0.0), "slip": slip,
-                                         "wheel_load_N": 0.0, "friction_force_N": 0.0})
-        v_point, lever = contact_point_velocity(state, frame, radius)
-        v_tangential = v_point - v_point.dot(frame.e_z) * frame.e_z
-        friction = regularized_coulomb(normal, v_tangential, p.friction_coefficient,
-                                       p.friction_regularization_m_per_s)
-        force = normal * frame.e_z + friction
-        return StepResult(Wrench(force, np.cross(lever, friction)), {
-            "sinkage_m": frame.sinkage_m, "slip": slip, "wheel_load_N": normal,
-            "friction_force_N": float(np.linalg.norm(friction))})
+        p, w, tr = self.params, self.wheel, self.terrain
+        force, torque, diagnostics = penalty_wheel_step(
+            state.position_m, state.rotation, state.velocity_m_per_s, state.angular_velocity_rad_per_s, tr.heights,
+            tr.x_min_m, tr.y_min_m, tr.spacing_m, w.radius_m, w.width_m, step_s, p.stiffness_N_per_m,
+            p.damping_N_s_per_m, p.friction_coefficient, p.friction_regularization_m_per_s, p.slip_speed_eps_m_per_s)
+        return StepResult(Wrench(force, torque), dict(zip(self.diagnostic_names, diagnostics.tolist())))

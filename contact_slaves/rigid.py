@@ -22,8 +22,8 @@ import numpy as np
 from cosim.contract import StepResult, Wrench
 from cosim.slave import ContactSlave
 
-from .geometry import ContactFrame, slip_ratio
-from .penalty import contact_point_velocity
+from .geometry import ContactFrame, cross3, slip_ratio
+from .penalty import rim_point_velocity
 
 
 @dataclass(frozen=True)
@@ -76,11 +76,11 @@ class RigidSlave(ContactSlave):
         impact = frame.v_normal < -p.resting_speed_m_per_s
         carried = 0.0 if impact else self.normal_force
         self.normal_force = max(0.0, carried + self.mass_kg * (target - frame.v_normal) / step_s)
-        v_point, lever = contact_point_velocity(state, frame, radius)
-        v_tangential = v_point - v_point.dot(frame.e_z) * frame.e_z
+        v_tangential, lever = rim_point_velocity(state.velocity_m_per_s, state.angular_velocity_rad_per_s, frame.e_z,
+                                                 frame.sinkage_m, radius)
         wanted = self.tangential_force - self.tangential_mass_kg * v_tangential / step_s
         self.tangential_force = clip_to_friction_cone(wanted, self.normal_force, p.friction_coefficient)
         force = self.normal_force * frame.e_z + self.tangential_force
-        return StepResult(Wrench(force, np.cross(lever, self.tangential_force)), {
+        return StepResult(Wrench(force, cross3(lever, self.tangential_force)), {
             "sinkage_m": max(frame.sinkage_m, 0.0), "slip": slip, "wheel_load_N": self.normal_force,
             "friction_force_N": float(np.linalg.norm(self.tangential_force))})
