@@ -68,12 +68,15 @@ def _shear_stress(sigma, j, cohesion, tan_phi, K, mobilization):
 
 @njit
 def wheel_arc_forces(sinkage, slip, radius, width, k_c, k_phi, n, cohesion, phi_rad, K, a0, a1, rebound,
-                     mobilization):
+                     mobilization, travel):
     """Integrate Wong-Reece stresses over the contact arc.
 
     Returns (drawbar_pull_N, normal_load_N, resisting_torque_Nm, theta1_rad, theta2_rad). The torque is
     about the axle and positive when it resists a forward spin. ``mobilization`` in [0, 1] scales the
-    shear (0 for a wheel at rest, so a parked wheel gets no shear from the slip formula).
+    shear (0 for a wheel at rest, so a parked wheel gets no shear from the slip formula). ``travel`` in
+    [-1, 1] is the regularised sign of the forward speed: the horizontal part of the normal stress on
+    the leading arc is the compaction (rolling) resistance, which opposes travel and vanishes at rest
+    (the arc model describes a rolling wheel; a parked one is not pushed backwards).
     """
     if sinkage <= 0.0:
         return 0.0, 0.0, 0.0, 0.0, 0.0
@@ -84,6 +87,7 @@ def wheel_arc_forces(sinkage, slip, radius, width, k_c, k_phi, n, cohesion, phi_
     k_eq = k_c / width + k_phi
     tan_phi = math.tan(phi_rad)
     fx = 0.0
+    compaction = 0.0
     fz = 0.0
     tq = 0.0
     sin1 = math.sin(theta1)
@@ -97,16 +101,18 @@ def wheel_arc_forces(sinkage, slip, radius, width, k_c, k_phi, n, cohesion, phi_
             j = radius * ((theta1 - theta) - (1.0 - slip) * (sin1 - math.sin(theta)))
             tau = _shear_stress(sigma, j, cohesion, tan_phi, K, mobilization)
             c, s = math.cos(theta), math.sin(theta)
-            fx += (tau * c - sigma * s) * step
+            fx += tau * c * step
+            compaction += sigma * s * step
             fz += (tau * s + sigma * c) * step
             tq += tau * step
-    return radius * width * fx, radius * width * fz, radius * radius * width * tq, theta1, theta2
+    pull = radius * width * (fx - travel * compaction)
+    return pull, radius * width * fz, radius * radius * width * tq, theta1, theta2
 
 
 @njit
 def normal_load_pressure_only(sinkage, radius, width, k_c, k_phi, n):
     """Vertical load carried at sinkage z0 by pressure alone (no shear, no rear contact)."""
-    return wheel_arc_forces(sinkage, 0.0, radius, width, k_c, k_phi, n, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0)[1]
+    return wheel_arc_forces(sinkage, 0.0, radius, width, k_c, k_phi, n, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0)[1]
 
 
 @njit
@@ -152,7 +158,10 @@ class BekkerParameters:
     theta_m_a1: float = 0.0
     rebound_ratio: float = 0.0  # theta_2 = -rebound_ratio * theta_1
     normal_damping_N_s_per_m: float = 200.0  # sinkage-rate damping; Bekker soil is not elastic
-    slip_speed_eps_m_per_s: float = 1e-3  # below this speed the wheel counts as at rest
+    # Shear and compaction resistance are ramped in below this speed. It is a regularised Coulomb law:
+    # held over a 1 ms step it is stable only if F_shear h / (2 m eps) < 1, i.e. eps >~ 0.01 m/s for
+    # a few hundred N on a 25 kg wheel share (measured: 1 mm/s makes a parked rover chatter).
+    slip_speed_eps_m_per_s: float = 0.02
     grousers: bool = True
 
 
@@ -189,8 +198,9 @@ def bekker_wheel_step(centre, rotation, velocity, omega, heights, x_min, y_min, 
     slip = slip_ratio(spin, radius, v_forward, eps)
     speed = max(abs(spin * radius), abs(v_forward))
     mobilization = min(1.0, speed / eps)
+    travel = max(-1.0, min(1.0, v_forward / eps))
     pull, load, resist, theta1, theta2 = wheel_arc_forces(sinkage, slip, radius, width, p[2], p[3], p[4], p[5], p[6],
-                                                          p[7], p[8], p[9], p[10], mobilization)
+                                                          p[7], p[8], p[9], p[10], mobilization, travel)
     # grouser 0 sits along the body x axis; its angle from straight down, positive towards the front
     body_x = rotation[:, 0]
     spin_angle = math.atan2(body_x[0] * e_x[0] + body_x[1] * e_x[1] + body_x[2] * e_x[2],

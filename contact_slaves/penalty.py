@@ -2,12 +2,16 @@
 
 Normal force F_n = max(0, k z + d dz/dt) along the contact normal (z: penetration of the lowest rim
 point, from contact_slaves.geometry); friction F_t = -mu F_n v_t / sqrt(|v_t|^2 + v_reg^2) at the
-contact point, v_t the tangential velocity of the rim point in contact.
+contact point, v_t the tangential velocity of the rim point in contact, applied linearly implicitly
+(see ``linearly_implicit_friction``) so that the stiff near-stick part stays stable when held.
 
-Coupling: the wrench is held over [t_n, t_n+1) while the wheel moves, which on its own feeds energy
-into a stiff spring (the force lags by h/2). The slave therefore evaluates the spring at the
-mid-step penetration z + (dz/dt) h/2 predicted from the twist it was given; with zero damping the
-energy then stays bounded (tests/test_penalty_rigid.py measures the drift).
+Coupling: a force computed from the state at t_n lags the motion, which feeds energy into a stiff
+spring. Exudyn's implicit integrators (trapezoidal and generalized-alpha) also see a load that jumps at
+t_n as the mean of the old and new values over the step, another h/2 of lag. The slave therefore
+evaluates the spring at the penetration predicted ``prediction_steps`` steps ahead from the twist it
+was given (default 1.0: centred on the step in Exudyn; 0.5 suits a master that holds the load
+exactly). Measured with zero damping: energy drift 0.07 % over five bounces with 1.0, +3 % per bounce
+with 0.5 (tests/test_penalty_rigid.py).
 """
 from __future__ import annotations
 
@@ -31,6 +35,7 @@ class PenaltyParameters:
     friction_coefficient: float = 0.6
     friction_regularization_m_per_s: float = 0.02
     slip_speed_eps_m_per_s: float = 1e-3
+    prediction_steps: float = 1.0
 
 
 @njit
@@ -49,6 +54,21 @@ def regularized_coulomb(normal_force_N, tangential_velocity, mu, v_reg):
 
 
 @njit
+def linearly_implicit_friction(normal_force_N, tangential_velocity, mu, v_reg, step_s, contact_mass_kg):
+    """Regularised Coulomb friction made stable for a force held over a step.
+
+    Near zero slip the law is a stiff damper (slope mu F_n / v_reg), which, held explicitly over h on a
+    light rim, overshoots and oscillates (measured: +-140 N limit cycle on a free wheel). One Newton step
+    of the implicit law, F / (1 + slope h / m), removes that; ``contact_mass_kg`` is the smallest mass
+    the rim can have (a free wheel's m/3), so a heavier real rim only makes the friction slower.
+    """
+    speed2 = tangential_velocity[0] ** 2 + tangential_velocity[1] ** 2 + tangential_velocity[2] ** 2
+    denominator = speed2 + v_reg * v_reg
+    slope = mu * normal_force_N * v_reg * v_reg / (denominator * math.sqrt(denominator))
+    return regularized_coulomb(normal_force_N, tangential_velocity, mu, v_reg) / (1.0 + slope * step_s / contact_mass_kg)
+
+
+@njit
 def rim_point_velocity(velocity, omega, e_z, sinkage, radius):
     """Velocity of the rim point in contact, its tangential part and its lever arm from the centre."""
     lever = -(radius - sinkage) * e_z
@@ -59,20 +79,20 @@ def rim_point_velocity(velocity, omega, e_z, sinkage, radius):
 
 @njit
 def penalty_wheel_step(centre, rotation, velocity, omega, heights, x_min, y_min, spacing, radius, width, step_s,
-                       stiffness, damping, mu, v_reg, eps):
+                       stiffness, damping, mu, v_reg, eps, prediction_steps, rim_mass_kg):
     """Penalty contact: wheel state + terrain -> (force, torque, [sinkage, slip, load, friction])."""
     axle = np.ascontiguousarray(rotation[:, 1])
     sinkage, points, e_x, e_z, _, v_forward, v_normal, v_lateral, spin = contact_kinematics(
         centre, axle, velocity, omega, radius, width, heights, x_min, y_min, spacing)
     rate = -v_normal
-    normal = penalty_normal_force(sinkage + 0.5 * step_s * rate, rate, stiffness, damping)
+    normal = penalty_normal_force(sinkage + prediction_steps * step_s * rate, rate, stiffness, damping)
     diagnostics = np.zeros(4)
     diagnostics[0] = max(sinkage, 0.0)
     diagnostics[1] = slip_ratio(spin, radius, v_forward, eps)
     if normal == 0.0:
         return np.zeros(3), np.zeros(3), diagnostics
     v_tangential, lever = rim_point_velocity(velocity, omega, e_z, sinkage, radius)
-    friction = regularized_coulomb(normal, v_tangential, mu, v_reg)
+    friction = linearly_implicit_friction(normal, v_tangential, mu, v_reg, step_s, rim_mass_kg)
     diagnostics[2] = normal
     diagnostics[3] = math.sqrt(friction[0] ** 2 + friction[1] ** 2 + friction[2] ** 2)
     return normal * e_z + friction, cross3(lever, friction), diagnostics
@@ -89,5 +109,6 @@ class PenaltySlave(ContactSlave):
         force, torque, diagnostics = penalty_wheel_step(
             state.position_m, state.rotation, state.velocity_m_per_s, state.angular_velocity_rad_per_s, tr.heights,
             tr.x_min_m, tr.y_min_m, tr.spacing_m, w.radius_m, w.width_m, step_s, p.stiffness_N_per_m,
-            p.damping_N_s_per_m, p.friction_coefficient, p.friction_regularization_m_per_s, p.slip_speed_eps_m_per_s)
+            p.damping_N_s_per_m, p.friction_coefficient, p.friction_regularization_m_per_s, p.slip_speed_eps_m_per_s,
+            p.prediction_steps, w.mass_kg / 3.0)
         return StepResult(Wrench(force, torque), dict(zip(self.diagnostic_names, diagnostics.tolist())))

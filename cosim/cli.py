@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from .config import load_scenario
 from .errors import ConfigError, CosimError
@@ -48,6 +49,11 @@ def main(argv=None) -> int:
         from .scenario import run_scenario
 
         out_dir = args.out or scenario.output_dir
+        try:
+            Path(out_dir).mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ConfigError("--out" if args.out else "output.dir",
+                              f"cannot create output directory {out_dir}: {exc.strerror or exc}") from None
         summary = run_scenario(scenario, out_dir, progress=not args.quiet)
         _print_summary(summary, out_dir)
         return 0

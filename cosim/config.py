@@ -47,16 +47,17 @@ class _Section:
             data = {}
         if not isinstance(data, dict):
             raise ConfigError(path or "<top level>", f"expected a mapping, got {_type_name(data)}")
-        self.data, self.path, self.used = data, path, set()
+        self.data, self.path, self.known = data, path, set()
 
     def key_path(self, key) -> str:
         return f"{self.path}.{key}" if self.path else str(key)
 
     def has(self, key) -> bool:
+        self.known.add(key)
         return key in self.data
 
     def raw(self, key, default=dataclasses.MISSING):
-        self.used.add(key)
+        self.known.add(key)
         if key not in self.data:
             if default is dataclasses.MISSING:
                 raise ConfigError(self.key_path(key), "missing required field")
@@ -105,9 +106,9 @@ class _Section:
         return [_Section(item, f"{self.key_path(key)}[{i}]") for i, item in enumerate(value)]
 
     def done(self) -> None:
-        unknown = [k for k in self.data if k not in self.used]
+        unknown = [k for k in self.data if k not in self.known]
         if unknown:
-            known = ", ".join(sorted(self.used)) or "none"
+            known = ", ".join(sorted(self.known)) or "none"
             raise ConfigError(self.key_path(unknown[0]), f"unknown key; known keys here: {known}")
 
 
@@ -387,9 +388,14 @@ def load_scenario(path, slave_types: dict) -> Scenario:
     if not path.is_file():
         raise ConfigError("", f"scenario file not found: {path}")
     try:
-        data = yaml.safe_load(path.read_text())
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError("", f"not valid YAML: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    try:
+        data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
-        raise ConfigError("", f"{path}: not valid YAML{where}: {getattr(exc, 'problem', exc)}") from None
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]  # ReaderError: no problem, 2 lines
+        raise ConfigError("", f"not valid YAML{where}: {problem}") from None
     return parse_scenario(data, slave_types, path.parent, path.stem)

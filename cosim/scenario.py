@@ -49,7 +49,7 @@ def build_master(scenario: Scenario, terrain: HeightField):
             raise CosimError(f"rover.wheels: wheel {w.wheel_id!r} starts at x={x:g} m, y={y:g} m, outside the "
                              f"terrain (x in [{terrain.x_min_m:g}, {terrain.x_max_m:g}] m, y in "
                              f"[{terrain.y_min_m:g}, {terrain.y_max_m:g}] m)")
-    return ExudynRover(rover, solver, terrain.height_at)
+    return ExudynRover(rover, solver, terrain.surface_at)
 
 
 def build_slaves(scenario: Scenario) -> list[SlaveProxy]:

@@ -9,12 +9,15 @@ Model (world frame of cosim.contract: z up, x forward, y left):
   point (chassis frame offsets);
 * drive: per wheel a torsional spring-damper between chassis and wheel used as a velocity servo,
   torque = gain (omega_set - omega), evaluated implicitly by the solver (stable for any gain). Its
-  torque limit is enforced once per communication step: when the unsaturated torque would exceed the
-  limit the servo is replaced by a constant torque of the limit until it is back in range. Torque
-  mode applies a constant torque; free mode none. The reaction acts on the chassis;
+  torque limit is enforced once per communication step by capping the gain at limit / |omega error|
+  (see _Drive.update). Torque mode applies a constant torque; free mode none. The reaction acts on
+  the chassis;
 * contact: one force and one torque load per wheel at the wheel centre (world frame), created once
   and updated once per communication step with SetLoadParameter, never a Python function evaluated
-  inside Newton iterations.
+  inside Newton iterations. Note: the implicit integrators weigh the load at both ends of a solver
+  step, so a value set at t_n acts over [t_n, t_n+1) as the mean of the old and the new value (the
+  total impulse is exact, the response lags by half a step); slaves with stiff forces predict ahead
+  (contact_slaves.penalty).
 
 Stepping: Exudyn's solver owns the integration loop; a pre-step function calls back the orchestrator
 at every communication point (every ``substeps`` solver steps). Measured here: 22 us per step for the
@@ -140,7 +143,7 @@ class _Drive:
 
     def __init__(self, mbs, connector, params: DriveParameters):
         self.mbs, self.connector, self.params = mbs, connector, params
-        self.saturated = None
+        self.gain = params.servo_gain_Nm_s_per_rad
         if params.mode == "torque":
             self._set(0.0, params.torque_Nm)
         elif params.mode == "free":
@@ -154,14 +157,21 @@ class _Drive:
         self.mbs.SetObjectParameter(self.connector, "torque", -constant_torque_on_wheel)
 
     def update(self) -> None:
-        """Switch between servo and saturated torque from the wheel's spin relative to the chassis."""
+        """Cap the servo's damping at limit / |speed error|, once per communication step.
+
+        The servo stays an implicit damper (stable for any gain) and its torque cannot exceed the limit
+        by more than the change of the speed error within one step. Switching to a constant torque instead
+        chatters: an explicit torque of the limit changes a free wheel's speed by limit h / I per step,
+        more than the servo's linear range limit / gain unless gain < I / h (16 N m s/rad here).
+        """
         p = self.params
-        relative_spin = float(self.mbs.GetObjectOutput(self.connector, _OUT.AngularVelocityLocal))
-        wanted = p.servo_gain_Nm_s_per_rad * (p.angular_velocity_rad_per_s - relative_spin)
-        saturated = None if abs(wanted) <= p.torque_limit_Nm else math.copysign(p.torque_limit_Nm, wanted)
-        if saturated != self.saturated:
-            self._set(p.servo_gain_Nm_s_per_rad if saturated is None else 0.0, saturated or 0.0)
-            self.saturated = saturated
+        error = p.angular_velocity_rad_per_s - float(self.mbs.GetObjectOutput(self.connector, _OUT.AngularVelocityLocal))
+        gain = p.servo_gain_Nm_s_per_rad
+        if gain * abs(error) > p.torque_limit_Nm:
+            gain = p.torque_limit_Nm / abs(error)
+        if gain != self.gain:
+            self.mbs.SetObjectParameter(self.connector, "damping", gain)
+            self.gain = gain
 
     def torque_on_wheel(self) -> float:
         return -float(self.mbs.GetObjectOutput(self.connector, _OUT.TorqueLocal))
@@ -170,19 +180,26 @@ class _Drive:
 class ExudynRover:
     """The master: builds the rover, exposes wheel states, applies wrenches, advances time."""
 
-    def __init__(self, params: RoverParameters, solver: SolverParameters, ground_height):
+    def __init__(self, params: RoverParameters, solver: SolverParameters, ground_surface):
+        """``ground_surface(x, y) -> (height_m, upward unit normal)`` places the rover on the terrain."""
         self.params, self.solver_params = params, solver
         self.wheel_ids = [w.wheel_id for w in params.wheels]
         self.SC = exu.SystemContainer()
         self.mbs = self.SC.AddSystem()
-        self._build(ground_height)
+        self._build(ground_surface)
 
     # -- model -----------------------------------------------------------------------------------
-    def _build(self, ground_height):
+    def _start_height(self, ground_surface, wheel: WheelParameters) -> float:
+        """Chassis height at which this wheel's rim is ``clearance_m`` from the local surface plane."""
+        p = self.params
+        height, normal = ground_surface(p.start_x_m + wheel.mount_position_m[0], p.start_y_m + wheel.mount_position_m[1])
+        # an upright wheel touches a plane of normal n at R / n_z above the surface point below its centre
+        return height + (wheel.radius_m + p.clearance_m) / normal[2] - wheel.mount_position_m[2]
+
+    def _build(self, ground_surface):
         p, mbs = self.params, self.mbs
         gravity = [0.0, 0.0, -p.gravity_m_per_s2]
-        centre_z = max(ground_height(p.start_x_m + w.mount_position_m[0], p.start_y_m + w.mount_position_m[1])
-                       + w.radius_m + p.clearance_m - w.mount_position_m[2] for w in p.wheels)
+        centre_z = max(self._start_height(ground_surface, w) for w in p.wheels)
         centre = np.array([p.start_x_m, p.start_y_m, centre_z])
         v0 = [p.initial_speed_m_per_s, 0.0, 0.0]
         chassis_density = p.chassis_mass_kg / float(np.prod(p.chassis_size_m))
@@ -290,6 +307,9 @@ class ExudynRover:
             return True
 
         self.mbs.SetPreStepUserFunction(pre_step)
+        # The callback allocates a few small arrays per step by design (wheel states); Exudyn would warn
+        # that "user functions allocate memory", which is expected here.
+        exu.solver.solverCheckMemoryAllocationsThreshold = max(exu.solver.solverCheckMemoryAllocationsThreshold, 10**12)
         try:
             ok = self.mbs.SolveDynamic(settings, solverType=exu.DynamicSolverType.GeneralizedAlpha,
                                        showHints=False, showCausingItems=False)
@@ -318,8 +338,8 @@ class ExudynRover:
         if self.solver_params.integrator == "trapezoidal":
             ti.generalizedAlpha.useNewmark = True
             ti.generalizedAlpha.useIndex2Constraints = True
-        s.solutionSettings.writeSolutionToFile = False
-        s.solutionSettings.sensorsWritePeriod = 1e9
-        s.displayComputationTime = False
-        s.displayStatistics = False
+        s.solution.file.write = False
+        s.solution.sensors.active = False
+        s.show.computationTime = False
+        s.show.statistics = False
         return s

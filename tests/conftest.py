@@ -1,0 +1,49 @@
+"""Shared helpers: scenarios derived from the examples, run in-process into a temporary folder."""
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import yaml
+
+from contact_slaves import SLAVE_TYPES
+from cosim.config import parse_scenario
+from cosim.scenario import run_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples"
+
+
+def example(name: str = "paper_rover.yaml") -> dict:
+    return yaml.safe_load((EXAMPLES / name).read_text())
+
+
+def flat_rover(contact: dict, end_time_s: float = 2.0, gravity="moon", **rover) -> dict:
+    """The paper rover on flat soil with one contact type on both wheels; gravity a preset or m/s^2."""
+    data = example()
+    data["simulation"]["end_time_s"] = end_time_s
+    if isinstance(gravity, str):
+        data["gravity"] = gravity
+    else:
+        data.pop("gravity", None)
+        data["gravity_m_per_s2"] = gravity
+    data["terrain"] = {"type": "flat", "x_range_m": [0.0, 4.0], "y_range_m": [-0.2, 0.2], "spacing_m": 0.01,
+                       "soil": {"preset": "paper_table1"}}
+    data["rover"]["wheel_defaults"]["contact"] = contact
+    data["rover"].update(rover)
+    return data
+
+
+def run(data: dict, out: Path, observers=()) -> tuple[pd.DataFrame, dict]:
+    scenario = parse_scenario(copy.deepcopy(data), SLAVE_TYPES, EXAMPLES)
+    summary = run_scenario(scenario, out, progress=False, extra_observers=observers)
+    return pd.read_csv(out / "timeseries.csv"), summary
+
+
+@pytest.fixture
+def run_in(tmp_path):
+    def _run(data, name="run", observers=()):
+        return run(data, tmp_path / name, observers)
+    return _run

@@ -1,0 +1,84 @@
+"""Shared terrain: bilinear queries against closed forms, the staged write path, builders."""
+import math
+
+import numpy as np
+import pytest
+
+from cosim.terrain import HeightField, flat_terrain, load_height_map, ramp_terrain
+
+
+def test_ramp_height_and_normal_are_exact_on_the_plane():
+    terrain = ramp_terrain((0.0, 4.0), (-0.2, 0.2), 0.01, ramp_start_x_m=1.5, angle_deg=20.0)
+    slope = math.tan(math.radians(20.0))
+    for x in (0.3, 1.2, 1.5 - 1e-9):
+        h, n = terrain.surface_at(x, 0.05)
+        assert h == pytest.approx(0.0, abs=1e-12)
+        np.testing.assert_allclose(n, [0.0, 0.0, 1.0], atol=1e-12)
+    for x, y in ((1.8, 0.0), (2.567, -0.13), (3.9, 0.19)):
+        h, n = terrain.surface_at(x, y)
+        assert h == pytest.approx((x - 1.5) * slope, rel=1e-12)
+        a = math.radians(20.0)
+        np.testing.assert_allclose(n, [-math.sin(a), 0.0, math.cos(a)], atol=1e-12)
+    assert terrain.x_max_m == pytest.approx(4.0) and terrain.y_min_m == pytest.approx(-0.2)
+
+
+def test_bilinear_interpolation_between_nodes():
+    heights = np.array([[0.0, 1.0], [2.0, 4.0]])  # h(x, y) at (0,0), (0,1), (1,0), (1,1)
+    terrain = HeightField(0.0, 0.0, 1.0, heights)
+    assert terrain.height_at(0.5, 0.5) == pytest.approx(7.0 / 4.0)
+    assert terrain.height_at(0.25, 0.0) == pytest.approx(0.5)
+    h, n = terrain.surface_at(0.0, 0.0)  # gradient (2, 1) at the corner
+    np.testing.assert_allclose(n, np.array([-2.0, -1.0, 1.0]) / math.sqrt(6.0))
+
+
+def test_staged_changes_apply_only_at_commit_and_in_any_staging_order():
+    def staged(order):
+        terrain = flat_terrain((0.0, 1.0), (0.0, 1.0), 0.1)
+        blocks = {"front": (2, 3, np.full((3, 2), -0.01 / 3.0)), "rear": (3, 3, np.full((2, 2), 0.1 / 7.0))}
+        for owner in order:
+            terrain.stage_height_change(owner, *blocks[owner])
+        before = terrain.heights.copy()
+        assert terrain.has_staged_changes
+        np.testing.assert_array_equal(terrain.heights, before)  # nothing visible before the commit
+        terrain.commit()
+        assert not terrain.has_staged_changes
+        return terrain.heights
+
+    a, b = staged(["front", "rear"]), staged(["rear", "front"])
+    np.testing.assert_array_equal(a, b)  # bitwise identical
+    assert a[3, 3] == pytest.approx(-0.01 / 3.0 + 0.1 / 7.0)
+    assert a.sum() == pytest.approx(6 * -0.01 / 3.0 + 4 * 0.1 / 7.0)
+
+
+def test_staged_block_outside_the_grid_is_refused():
+    terrain = flat_terrain((0.0, 1.0), (0.0, 1.0), 0.1)
+    with pytest.raises(ValueError, match="'scm'.*leaves"):
+        terrain.stage_height_change("scm", 9, 9, np.zeros((3, 3)))
+
+
+def test_contains_and_extent():
+    terrain = flat_terrain((0.0, 4.0), (-0.2, 0.2), 0.01)
+    assert terrain.shape == (401, 41)
+    assert terrain.contains(3.99, 0.19) and not terrain.contains(4.01, 0.0) and not terrain.contains(1.0, -0.3)
+
+
+@pytest.mark.parametrize("suffix", [".npy", ".csv", ".txt"])
+def test_height_map_from_file(tmp_path, suffix):
+    heights = np.add.outer(np.linspace(0.0, 0.3, 6), np.linspace(0.0, 0.05, 4))
+    path = tmp_path / f"map{suffix}"
+    if suffix == ".npy":
+        np.save(path, heights)
+    else:
+        np.savetxt(path, heights, delimiter="," if suffix == ".csv" else " ")
+    terrain = load_height_map(path, 0.1, origin_m=(1.0, -0.15))
+    assert terrain.shape == (6, 4)
+    assert terrain.height_at(1.0 + 0.25, -0.15 + 0.1) == pytest.approx(0.3 * 0.25 / 0.5 + 0.05 / 3.0, rel=1e-9)
+
+
+def test_bad_grids_are_rejected():
+    with pytest.raises(ValueError, match="shape"):
+        HeightField(0, 0, 0.1, np.zeros((1, 5)))
+    with pytest.raises(ValueError, match="spacing"):
+        HeightField(0, 0, 0.0, np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="NaN"):
+        HeightField(0, 0, 0.1, np.full((3, 3), np.nan))
