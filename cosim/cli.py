@@ -42,6 +42,9 @@ def main(argv=None) -> int:
     try:
         scenario = load_scenario(args.scenario, _slave_types())
         if args.command == "validate":
+            from .scenario import build_terrain, check_start_on_terrain
+
+            check_start_on_terrain(scenario, build_terrain(scenario.terrain))
             print(f"{args.scenario}: ok ({len(scenario.wheels)} wheels: "
                   f"{', '.join(f'{w.wheel_id}={w.contact.type}' for w in scenario.wheels)}; "
                   f"{scenario.simulation.n_steps} steps of {scenario.simulation.communication_step_s:g} s)")

@@ -2,8 +2,8 @@
 
 Every value is checked where it is read (``_Section``): a missing field, a wrong type, a zero or
 negative physical parameter or an unknown key raises :class:`ConfigError` whose message starts with
-the key path, e.g. ``rover.wheels[1].contact.stiffness_N_per_m: must be > 0, got -5``. Only
-``yaml.safe_load`` is used. The contract between this module and the physics is plain data: soil,
+the key path, e.g. ``rover.wheels[1].contact.stiffness_N_per_m: must be > 0, got -5``. Only the
+safe loader is used (yaml.SafeLoader, refusing duplicate keys). The contract between this module and the physics is plain data: soil,
 terrain and rover parameters, and per wheel a contact type with its parameter values.
 """
 from __future__ import annotations
@@ -346,6 +346,8 @@ def _read_rover(s: _Section, slave_types: dict):
     geometry = _read_geometry(defaults, _WHEEL_GEOMETRY)
     drive = _read_drive(defaults.section("drive"), _DRIVE_DEFAULTS)
     default_contact = defaults.raw("contact", None)
+    if default_contact is not None:  # checked where it is written, not only under each wheel using it
+        _read_contact(_Section(default_contact, defaults.key_path("contact")), slave_types)
     defaults.done()
     wheels, seen = [], {}
     for w in s.sections("wheels"):
@@ -383,6 +385,19 @@ def parse_scenario(data, slave_types: dict, base_dir: Path = Path("."), name: st
     return Scenario(scenario_name, sim, gravity, terrain, rover, wheels, output_dir, source=data)
 
 
+class _UniqueKeySafeLoader(yaml.SafeLoader):
+    """yaml.SafeLoader that refuses a key given twice in one mapping (safe_load keeps the last silently)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(None, None, f"duplicate key {key!r}", key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep)
+
+
 def load_scenario(path, slave_types: dict) -> Scenario:
     path = Path(path)
     if not path.is_file():
@@ -392,7 +407,7 @@ def load_scenario(path, slave_types: dict) -> Scenario:
     except UnicodeDecodeError as exc:
         raise ConfigError("", f"not valid YAML: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_UniqueKeySafeLoader)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""

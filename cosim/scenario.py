@@ -13,7 +13,7 @@ from importlib import metadata
 from pathlib import Path
 
 from .config import Scenario, TerrainSpec
-from .errors import CosimError
+from .errors import ConfigError, CosimError
 from .orchestrator import FixedStepOrchestrator
 from .recorder import CsvRecorder, ProgressBar
 from .slave import SlaveProxy
@@ -34,28 +34,39 @@ def build_terrain(spec: TerrainSpec) -> HeightField:
     return terrain
 
 
+def wheels_in_canonical_order(scenario: Scenario):
+    """Wheels sorted by id: the model (and so every floating-point operation) does not depend on the
+    order the YAML lists them in, so swapping them gives bit-identical results."""
+    return sorted(scenario.wheels, key=lambda w: w.wheel_id)
+
+
 def build_master(scenario: Scenario, terrain: HeightField):
     from master import DriveParameters, ExudynRover, RoverParameters, SolverParameters, WheelParameters
 
     wheels = tuple(WheelParameters(w.wheel_id, w.mount_position_m, drive=DriveParameters(**w.drive), **w.geometry)
-                   for w in scenario.wheels)
+                   for w in wheels_in_canonical_order(scenario))
     rover = RoverParameters(wheels=wheels, gravity_m_per_s2=scenario.gravity_m_per_s2, **scenario.rover)
     sim = scenario.simulation
     solver = SolverParameters(sim.master_substeps, sim.integrator, sim.spectral_radius)
-    for w in scenario.wheels:
-        x = rover.start_x_m + w.mount_position_m[0]
-        y = rover.start_y_m + w.mount_position_m[1]
-        if not terrain.contains(x, y):
-            raise CosimError(f"rover.wheels: wheel {w.wheel_id!r} starts at x={x:g} m, y={y:g} m, outside the "
-                             f"terrain (x in [{terrain.x_min_m:g}, {terrain.x_max_m:g}] m, y in "
-                             f"[{terrain.y_min_m:g}, {terrain.y_max_m:g}] m)")
+    check_start_on_terrain(scenario, terrain)
     return ExudynRover(rover, solver, terrain.surface_at)
+
+
+def check_start_on_terrain(scenario: Scenario, terrain: HeightField) -> None:
+    start_x, start_y = scenario.rover["start_x_m"], scenario.rover["start_y_m"]
+    for i, w in enumerate(scenario.wheels):
+        x, y = start_x + w.mount_position_m[0], start_y + w.mount_position_m[1]
+        if not terrain.contains(x, y):
+            raise ConfigError(f"rover.wheels[{i}].mount_position_m",
+                              f"wheel {w.wheel_id!r} starts at x={x:g} m, y={y:g} m (rover.start_x_m/start_y_m + "
+                              f"mount), outside the terrain (x in [{terrain.x_min_m:g}, {terrain.x_max_m:g}] m, "
+                              f"y in [{terrain.y_min_m:g}, {terrain.y_max_m:g}] m)")
 
 
 def build_slaves(scenario: Scenario) -> list[SlaveProxy]:
     from contact_slaves import make_slave
 
-    return [SlaveProxy(w.wheel_id, make_slave(w.contact), w.contact.type) for w in scenario.wheels]
+    return [SlaveProxy(w.wheel_id, make_slave(w.contact), w.contact.type) for w in wheels_in_canonical_order(scenario)]
 
 
 def _versions() -> dict[str, str]:

@@ -321,6 +321,7 @@ class ExudynRover:
             self.mbs.SetPreStepUserFunction(0)
         if failure:
             raise failure[0]
+        self._update_drives()  # the state at t_N is observed like every other communication point
         if not ok or calls[0] < n_steps * substeps:
             raise SimulationError(f"Exudyn solver stopped at t={t0_s + calls[0] * solver_step:.6g} s "
                                   f"(Newton did not converge)")

@@ -229,3 +229,18 @@ def test_out_is_an_existing_file(tmp_path, example):
     write(tmp_path, "good.yaml", short_scenario(example))
     (tmp_path / "taken").write_text("not a directory")
     assert_one_line_error(cosim(tmp_path, "run", "good.yaml", "--out", "taken", "--quiet"), 2, "taken")
+
+
+def test_duplicate_yaml_key_is_refused(tmp_path):
+    path = tmp_path / "dup.yaml"
+    path.write_text("name: a\nname: b\n")
+    proc = cosim(tmp_path, "validate", str(path))
+    assert_one_line_error(proc, 2, "duplicate key 'name'", "line 2")
+
+
+@pytest.mark.parametrize("command", ["validate", "run"])
+def test_wheel_starting_off_the_terrain_is_bad_input(tmp_path, example, command):
+    data = short_scenario(example)
+    data["rover"]["start_x_m"] = 3.9  # front wheel mount +0.25 m -> x = 4.15 m > 4 m
+    proc = cosim(tmp_path, command, str(write(tmp_path, "off.yaml", data)))
+    assert_one_line_error(proc, 2, "rover.wheels[0].mount_position_m", "'front'", "outside the terrain")

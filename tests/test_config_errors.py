@@ -255,3 +255,10 @@ def test_end_time_before_start(data):
     data["simulation"]["t0_s"] = 5.0
     data["simulation"]["end_time_s"] = 5.0
     expect_error(data, "simulation.end_time_s", "t0_s")
+
+
+def test_typo_in_wheel_defaults_contact_is_reported_where_it_is_written(data):
+    data["rover"]["wheel_defaults"]["contact"] = {"type": "penalty", "stifness_N_per_m": 1e5}
+    for wheel in data["rover"]["wheels"]:
+        wheel["contact"] = {"type": "bekker"}  # no wheel uses the defaults' contact: still checked
+    expect_error(data, "rover.wheel_defaults.contact.stifness_N_per_m", "unknown key")

@@ -1,0 +1,132 @@
+"""The Exudyn master in the loop: driving, sign conventions, drive modes, wheel-order independence."""
+import copy
+
+import numpy as np
+import pytest
+
+import exudyn as exu
+
+from conftest import EXAMPLES, example, flat_rover
+
+WHEEL_COLUMNS = ("x_m", "z_m", "vx_m_per_s", "spin_rad_per_s", "force_x_N", "force_z_N", "torque_y_Nm",
+                 "wheel_load_N", "sinkage_m", "slip", "drive_torque_Nm")
+
+
+def test_rover_on_flat_soil_reaches_a_quasi_stationary_velocity(run_in):
+    frame, summary = run_in(flat_rover({"type": "bekker"}, end_time_s=8.0))
+    late = frame[frame["time_s"] >= 5.0]
+    speed = late["chassis.vx_m_per_s"]
+    assert speed.std() / speed.mean() < 0.01  # stationary
+    assert abs(np.polyfit(late["time_s"], speed, 1)[0]) < 1e-3  # no drift (m/s^2)
+    for wheel in ("front", "rear"):
+        spin, slip = late[f"{wheel}.spin_rad_per_s"].mean(), late[f"{wheel}.slip"].mean()
+        assert spin == pytest.approx(1.0, rel=0.02)  # the servo holds 1 rad/s
+        # kinematics of slip: v = omega R (1 - s), from the master's speed and the slave's slip
+        assert speed.mean() == pytest.approx(spin * 0.125 * (1 - slip), rel=0.01)
+    assert summary["status"] == "ok" and summary["simulated_time_s"] == pytest.approx(8.0)
+
+
+def test_sign_conventions_of_a_driven_wheel(run_in):
+    """omega_y > 0 drives +x; the soil pushes the wheel up (F_z > 0) and resists the spin (T_y < 0)."""
+    late = run_in(flat_rover({"type": "bekker"}, end_time_s=4.0))[0].iloc[-50:]
+    assert (late["chassis.vx_m_per_s"] > 0).all()
+    for wheel in ("front", "rear"):
+        assert (late[f"{wheel}.force_z_N"] > 0).all() and (late[f"{wheel}.torque_y_Nm"] < 0).all()
+        assert (late[f"{wheel}.drive_torque_Nm"] > 0).all()
+        # steady spin: drive torque balances the soil's torque about the axle
+        assert late[f"{wheel}.drive_torque_Nm"].mean() == pytest.approx(-late[f"{wheel}.torque_y_Nm"].mean(), rel=0.02)
+    # vertical balance: the wheels carry the rover's weight (50 kg, Moon)
+    total = late["front.force_z_N"] + late["rear.force_z_N"]
+    assert total.mean() == pytest.approx(50 * 1.62, rel=0.01)
+
+
+def test_swapping_wheel_order_in_the_yaml_gives_identical_results(run_in):
+    data = flat_rover({"type": "bekker"}, end_time_s=2.0)
+    swapped = copy.deepcopy(data)
+    swapped["rover"]["wheels"].reverse()
+    a, summary_a = run_in(data, "a")
+    b, summary_b = run_in(swapped, "b")
+    assert summary_a["config"]["rover"]["wheels"][0]["id"] != summary_b["config"]["rover"]["wheels"][0]["id"]
+    assert set(a.columns) == set(b.columns)
+    for wheel in ("front", "rear"):
+        for column in WHEEL_COLUMNS:
+            np.testing.assert_array_equal(b[f"{wheel}.{column}"], a[f"{wheel}.{column}"])
+    np.testing.assert_array_equal(b["chassis.x_m"], a["chassis.x_m"])
+
+
+def test_drive_torque_limit_is_respected(run_in):
+    data = example()
+    data["simulation"]["end_time_s"] = 14.0  # onto the slope, where 1 rad/s needs more than the limit
+    data["rover"]["wheel_defaults"]["drive"]["torque_limit_Nm"] = 2.0
+    frame, _ = run_in(data)
+    torque = frame[["front.drive_torque_Nm", "rear.drive_torque_Nm"]]
+    assert torque.abs().max().max() <= 2.0 * 1.02
+    limited = frame["rear.drive_torque_Nm"] > 1.98
+    assert limited.sum() > 50  # the limit was active
+    assert (frame.loc[limited, "rear.spin_rad_per_s"] < 1.0).mean() > 0.9  # and then the wheel is slower
+
+
+def test_torque_drive_mode_applies_the_given_torque(run_in):
+    data = flat_rover({"type": "bekker"}, end_time_s=2.0)
+    data["rover"]["wheel_defaults"]["drive"] = {"mode": "torque", "torque_Nm": 1.5}
+    frame, _ = run_in(data)
+    np.testing.assert_allclose(frame[["front.drive_torque_Nm", "rear.drive_torque_Nm"]].iloc[1:], 1.5, rtol=1e-9)
+    assert frame["chassis.vx_m_per_s"].iloc[-1] > 0.01
+
+
+def test_wheel_states_from_coordinates_match_exudyn_outputs():
+    """master.rover reads poses from the system coordinates; check against Exudyn's own node outputs."""
+    from contact_slaves import SLAVE_TYPES
+    from cosim.config import parse_scenario
+    from cosim.orchestrator import FixedStepOrchestrator
+    from cosim.scenario import build_master, build_slaves, build_terrain
+
+    data = example()
+    data["simulation"]["end_time_s"] = 3.0
+    scenario = parse_scenario(data, SLAVE_TYPES, EXAMPLES)
+    terrain = build_terrain(scenario.terrain)
+    master = build_master(scenario, terrain)
+    FixedStepOrchestrator(master, build_slaves(scenario), terrain, 1e-3, 3000).run()
+    out = exu.OutputVariableType
+    for state, node in zip(master.wheel_states(3.0), master.wheel_nodes):
+        get = master.mbs.GetNodeOutput
+        np.testing.assert_allclose(state.position_m, get(node, out.Position), atol=1e-14)
+        np.testing.assert_allclose(state.rotation, np.reshape(get(node, out.RotationMatrix), (3, 3)), atol=1e-12)
+        np.testing.assert_allclose(state.velocity_m_per_s, get(node, out.Velocity), atol=1e-14)
+        np.testing.assert_allclose(state.angular_velocity_rad_per_s, get(node, out.AngularVelocity), atol=1e-12)
+    assert abs(master.wheel_states(3.0)[0].angular_velocity_rad_per_s[1]) > 0.5  # it was spinning
+
+
+@pytest.mark.parametrize("preset, g", [("earth", 9.81), ("moon", 1.62), ("mars", 3.71)])
+def test_gravity_presets_set_the_wheel_loads(run_in, preset, g):
+    data = flat_rover({"type": "penalty", "damping_N_s_per_m": 3000.0}, end_time_s=1.0, gravity=preset)
+    last = run_in(data)[0].iloc[-1]
+    assert last["front.force_z_N"] + last["rear.force_z_N"] == pytest.approx(50 * g, rel=1e-3)
+
+
+def test_every_example_validates():
+    from contact_slaves import SLAVE_TYPES
+    from cosim.config import load_scenario
+
+    files = sorted(EXAMPLES.rglob("*.yaml"))
+    assert len(files) >= 4
+    for path in files:
+        load_scenario(path, SLAVE_TYPES)
+
+
+def test_default_scenario_start_runs(run_in):
+    """The first seconds of the default scenario (the full run is benchmarked and run by `cosim run`)."""
+    data = example()
+    data["simulation"]["end_time_s"] = 3.0
+    frame, summary = run_in(data)
+    assert summary["status"] == "ok"
+    assert np.isfinite(frame.to_numpy()).all()
+    assert frame["chassis.x_m"].iloc[-1] > frame["chassis.x_m"].iloc[0] + 0.2
+
+
+@pytest.mark.slow
+def test_default_scenario_climbs_the_slope(run_in):
+    frame, summary = run_in(example())
+    slope = frame[frame["chassis.x_m"] > 2.3]  # both wheels on the 20 deg ramp
+    assert len(slope) > 100 and (slope["chassis.vx_m_per_s"] > 0).all()
+    assert summary["simulated_time_s"] == pytest.approx(30.0)
