@@ -23,6 +23,10 @@ from cosim.terrain import bilinear_surface
 RIM_SAMPLE_ANGLES = 15  # over +-75 deg around "down"
 RIM_SAMPLE_HALF_ANGLE_RAD = math.radians(75.0)
 WIDTH_SAMPLE_FRACTIONS = (-0.4, 0.0, 0.4)  # of the width, from the wheel mid-plane
+_ANGLES = [-RIM_SAMPLE_HALF_ANGLE_RAD + 2.0 * RIM_SAMPLE_HALF_ANGLE_RAD * k / (RIM_SAMPLE_ANGLES - 1)
+           for k in range(RIM_SAMPLE_ANGLES)]
+RIM_SAMPLE_COS = tuple(math.cos(a) for a in _ANGLES)  # compile-time constants of the kernel
+RIM_SAMPLE_SIN = tuple(math.sin(a) for a in _ANGLES)
 
 
 @njit
@@ -52,10 +56,8 @@ def wheel_contact(cx, cy, cz, ax, ay, az, radius, width, heights, x_min, y_min, 
     sx = sy = sz = 0.0
     snx = sny = snz = 0.0
     count = 0
-    half = RIM_SAMPLE_HALF_ANGLE_RAD
     for k in range(RIM_SAMPLE_ANGLES):
-        theta = -half + 2.0 * half * k / (RIM_SAMPLE_ANGLES - 1)
-        c, s = math.cos(theta), math.sin(theta)
+        c, s = RIM_SAMPLE_COS[k], RIM_SAMPLE_SIN[k]
         for w in WIDTH_SAMPLE_FRACTIONS:
             px = cx + radius * (c * dx + s * fx) + w * width * ax
             py = cy + radius * (c * dy + s * fy) + w * width * ay

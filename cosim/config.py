@@ -30,7 +30,7 @@ _STRICTLY_POSITIVE = {
     "end_time_s", "communication_step_s", "spacing_m", "radius_m", "width_m", "mass_kg", "chassis_mass_kg",
     "k_phi_N_per_m_n2", "n", "shear_modulus_K_m", "density_kg_per_m3", "stiffness_N_per_m",
     "friction_regularization_m_per_s", "slip_speed_eps_m_per_s", "servo_gain_Nm_s_per_rad", "torque_limit_Nm",
-    "gravity_m_per_s2", "effective_mass_kg", "spectral_radius"}
+    "gravity_m_per_s2", "effective_mass_kg", "spectral_radius", "newton_relative_tolerance"}
 _MAX_ONE = {"restitution", "position_correction", "spectral_radius", "rebound_ratio"}
 
 
@@ -176,6 +176,7 @@ class SimulationSettings:
     master_substeps: int = 1
     integrator: str = "generalized_alpha"
     spectral_radius: float = 0.8
+    newton_relative_tolerance: float = 1e-6
     record_every_steps: int = 10
     t0_s: float = 0.0
 

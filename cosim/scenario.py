@@ -47,7 +47,7 @@ def build_master(scenario: Scenario, terrain: HeightField):
                    for w in wheels_in_canonical_order(scenario))
     rover = RoverParameters(wheels=wheels, gravity_m_per_s2=scenario.gravity_m_per_s2, **scenario.rover)
     sim = scenario.simulation
-    solver = SolverParameters(sim.master_substeps, sim.integrator, sim.spectral_radius)
+    solver = SolverParameters(sim.master_substeps, sim.integrator, sim.spectral_radius, sim.newton_relative_tolerance)
     check_start_on_terrain(scenario, terrain)
     return ExudynRover(rover, solver, terrain.surface_at)
 

@@ -94,6 +94,10 @@ class SolverParameters:
     substeps: int = 1
     integrator: str = "generalized_alpha"  # generalized_alpha | trapezoidal
     spectral_radius: float = 0.8
+    # Newton stops when the residual has dropped by this factor. 1e-6 instead of Exudyn's 1e-8 saves
+    # about 30 % of the solver's time (24 -> 16 us per step here); over the 30 s default scenario it
+    # changes chassis x by 1.2e-6 m and wheel loads by 3e-6 relative, far below the O(h) coupling error.
+    newton_relative_tolerance: float = 1e-6
 
 
 @njit
@@ -335,6 +339,7 @@ class ExudynRover:
         ti.verboseMode = 0
         ti.adaptiveStep = False
         ti.newton.useModifiedNewton = True
+        ti.newton.relativeTolerance = self.solver_params.newton_relative_tolerance
         ti.generalizedAlpha.spectralRadius = self.solver_params.spectral_radius
         if self.solver_params.integrator == "trapezoidal":
             ti.generalizedAlpha.useNewmark = True

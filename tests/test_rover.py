@@ -130,3 +130,31 @@ def test_default_scenario_climbs_the_slope(run_in):
     slope = frame[frame["chassis.x_m"] > 2.3]  # both wheels on the 20 deg ramp
     assert len(slope) > 100 and (slope["chassis.vx_m_per_s"] > 0).all()
     assert summary["simulated_time_s"] == pytest.approx(30.0)
+
+
+def test_four_wheel_rover_drives_straight_and_carries_its_weight(run_in):
+    data = example("four_wheel_rover.yaml")
+    data["simulation"]["end_time_s"] = 4.0
+    frame, summary = run_in(data)
+    wheels = ("front_left", "front_right", "rear_left", "rear_right")
+    last = frame.iloc[-50:]
+    total = sum(last[f"{w}.force_z_N"] for w in wheels)
+    assert total.mean() == pytest.approx(100 * 1.62, rel=0.01)
+    assert abs(frame["chassis.y_m"]).max() < 1e-6  # symmetric: no lateral drift without a planar hold
+    # left and right wheels see the same loads
+    for side in ("front", "rear"):
+        np.testing.assert_allclose(last[f"{side}_left.force_z_N"], last[f"{side}_right.force_z_N"], rtol=1e-6)
+    assert frame["chassis.vx_m_per_s"].iloc[-1] > 0.05
+
+
+def test_master_substeps_refine_the_same_solution(run_in):
+    """Sub-stepping the master inside each communication step changes the result only slightly."""
+    data = flat_rover({"type": "bekker"}, end_time_s=3.0)
+    one, _ = run_in(data, "one")
+    data["simulation"]["master_substeps"] = 4
+    four, _ = run_in(data, "four")
+    assert len(one) == len(four)
+    np.testing.assert_allclose(four["time_s"], one["time_s"], rtol=0, atol=1e-12)
+    late = slice(len(one) // 2, None)
+    np.testing.assert_allclose(four["chassis.vx_m_per_s"].iloc[late], one["chassis.vx_m_per_s"].iloc[late], rtol=0.01)
+    np.testing.assert_allclose(four["rear.sinkage_m"].iloc[late], one["rear.sinkage_m"].iloc[late], rtol=0.01)
