@@ -38,8 +38,7 @@ def configured(base: dict, contact: dict, sim_time_s: float, held: bool = False)
 
 def cpu_per_sim(data: dict, out: Path) -> float:
     scenario = parse_scenario(data, SLAVE_TYPES, ROOT / "examples")
-    summary = run_scenario(scenario, out, progress=False)
-    return summary["cpu_time_s"] / summary["simulated_time_s"]
+    return run_scenario(scenario, out, progress=False)["cpu_per_sim"]  # first step (set-up) excluded
 
 
 def main(argv=None) -> int:

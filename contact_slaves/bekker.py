@@ -37,11 +37,6 @@ QUADRATURE_POINTS = 24  # per arc region (midpoint rule)
 
 
 @njit
-def bekker_k_eq(k_c, k_phi, b):
-    return k_c / b + k_phi
-
-
-@njit
 def closed_form_static_sinkage(load_N, k_c, k_phi, n, b, d):
     """Bekker's rigid-wheel sinkage z0 = [3W / ((3-n)(k_c/b + k_phi) b sqrt(D))]^(2/(2n+1)) (valid z0 < D/6)."""
     return (3.0 * load_N / ((3.0 - n) * (k_c / b + k_phi) * b * math.sqrt(d))) ** (2.0 / (2.0 * n + 1.0))

@@ -134,10 +134,6 @@ class ContactFrame:
             state.position_m, self.axle, state.velocity_m_per_s, state.angular_velocity_rad_per_s, radius_m,
             width_m, terrain.heights, terrain.x_min_m, terrain.y_min_m, terrain.spacing_m)
 
-    def wrench_from_local(self, forward_N, normal_N, lateral_N, spin_torque_Nm, lever_arm_m):
-        return local_to_world_wrench(self.e_x, self.e_z, self.axle, forward_N, normal_N, lateral_N,
-                                     spin_torque_Nm, lever_arm_m)
-
 
 @njit
 def slip_ratio(spin_rad_per_s, radius_m, v_forward, eps_m_per_s):

@@ -6,6 +6,7 @@ This is the one place in ``cosim`` that knows the concrete master and slave pack
 from __future__ import annotations
 
 import json
+import math
 import os
 import platform
 import time
@@ -79,6 +80,30 @@ def _versions() -> dict[str, str]:
     return versions
 
 
+class _FirstStepClock:
+    """Notes the CPU time when the first communication step is done."""
+
+    cpu_s = None
+
+    def on_step(self, n, t_s, states, results, master):
+        if self.cpu_s is None:
+            self.cpu_s = time.process_time()
+
+    def close(self, error):
+        pass
+
+
+def _finite_or_null(value):
+    """NaN/inf -> null, so summary.json is strict JSON (a slave without sinkage has no mean sinkage)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite_or_null(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite_or_null(v) for v in value]
+    return value
+
+
 def run_scenario(scenario: Scenario, out_dir=None, progress: bool = True, extra_observers=()) -> dict:
     """Run a scenario; stream the CSV into ``out_dir`` and write summary.json (also when it fails)."""
     out = Path(out_dir or scenario.output_dir)
@@ -89,7 +114,8 @@ def run_scenario(scenario: Scenario, out_dir=None, progress: bool = True, extra_
     slaves = build_slaves(scenario)
     recorder = CsvRecorder(out / "timeseries.csv", master.wheel_ids,
                            {s.wheel_id: s.diagnostic_names for s in slaves}, sim.n_steps, sim.record_every_steps)
-    observers = [recorder, *extra_observers]
+    first_step = _FirstStepClock()
+    observers = [first_step, recorder, *extra_observers]
     if progress:
         observers.append(ProgressBar(sim.n_steps, sim.end_time_s))
     orchestrator = FixedStepOrchestrator(master, slaves, terrain, sim.communication_step_s, sim.n_steps,
@@ -104,6 +130,9 @@ def run_scenario(scenario: Scenario, out_dir=None, progress: bool = True, extra_
     finally:
         wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
         simulated = orchestrator.steps_done * sim.communication_step_s
+        # the first step carries set-up and numba compilation (or cache loading); the ratio leaves it out
+        first_cpu = (first_step.cpu_s - cpu0) if first_step.cpu_s is not None else cpu
+        steady_sim = simulated - sim.communication_step_s
         summary = {
             "scenario": scenario.name,
             "status": "ok" if error is None else "failed",
@@ -112,7 +141,8 @@ def run_scenario(scenario: Scenario, out_dir=None, progress: bool = True, extra_
             "steps": orchestrator.steps_done,
             "wall_time_s": wall,
             "cpu_time_s": cpu,
-            "cpu_per_sim": cpu / simulated if simulated > 0 else None,
+            "first_step_cpu_time_s": first_cpu,
+            "cpu_per_sim": (cpu - first_cpu) / steady_sim if steady_sim > 0 else None,
             "wheels": {w.wheel_id: {"contact": w.contact.type, **{f"mean_{k}": v for k, v in
                                                                    recorder.means()[w.wheel_id].items()}}
                        for w in scenario.wheels},
@@ -121,5 +151,6 @@ def run_scenario(scenario: Scenario, out_dir=None, progress: bool = True, extra_
             "host": {"machine": platform.machine(), "cpus": os.cpu_count()},
             "config": scenario.source,
         }
-        (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
+        summary = _finite_or_null(summary)
+        (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float, allow_nan=False))
     return summary

@@ -99,10 +99,6 @@ class HeightField:
         return (self.x_min_m + margin_m <= x <= self.x_max_m - margin_m
                 and self.y_min_m + margin_m <= y <= self.y_max_m - margin_m)
 
-    def node_coordinates(self) -> tuple[np.ndarray, np.ndarray]:
-        nx, ny = self.heights.shape
-        return (self.x_min_m + self.spacing_m * np.arange(nx), self.y_min_m + self.spacing_m * np.arange(ny))
-
     # -- queries --------------------------------------------------------------------------------
     def surface_at(self, x: float, y: float) -> tuple[float, np.ndarray]:
         """Height (m) and upward unit normal of the surface at (x, y)."""

@@ -153,7 +153,10 @@ def test_summary(good_run):
     assert summary["cpu_time_s"] > 0 and summary["wall_time_s"] > 0
     assert summary["simulated_time_s"] == pytest.approx(end, abs=1e-12)
     assert summary["steps"] == round(end / good_run["data"]["simulation"]["communication_step_s"])
-    assert summary["cpu_per_sim"] == pytest.approx(summary["cpu_time_s"] / summary["simulated_time_s"])
+    h = good_run["data"]["simulation"]["communication_step_s"]
+    assert 0 <= summary["first_step_cpu_time_s"] <= summary["cpu_time_s"]
+    assert summary["cpu_per_sim"] == pytest.approx(
+        (summary["cpu_time_s"] - summary["first_step_cpu_time_s"]) / (summary["simulated_time_s"] - h))
     assert summary["config"] == good_run["data"]
     df = pd.read_csv(good_run["out"] / "timeseries.csv")
     assert set(summary["wheels"]) == {"front", "rear"}
