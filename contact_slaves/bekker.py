@@ -2,7 +2,8 @@
 
 Physics (Wong, Theory of Ground Vehicles, 4th ed. 2008, ch. 2 and 4; Wong & Reece 1967):
 
-* Pressure-sinkage (Bekker): p = (k_c/b + k_phi) z^n, b = wheel width.
+* Pressure-sinkage (Bekker): p = (k_c/b + k_phi) z^n, b the smaller dimension of the contact patch
+  (default, as in the seed paper) or the wheel width (``characteristic_width``).
 * Contact arc from the entry angle theta_1 = acos(1 - z0/R) to the exit angle theta_2 = -lambda*theta_1
   (lambda: rebound ratio, 0 = no rear contact, Wong's rigid-wheel assumption in soft soil). Angles are
   measured at the centre from "straight down", positive towards the front.
@@ -22,7 +23,7 @@ Physics (Wong, Theory of Ground Vehicles, 4th ed. 2008, ch. 2 and 4; Wong & Reec
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -63,7 +64,7 @@ def _shear_stress(sigma, j, cohesion, tan_phi, K, mobilization):
 
 @njit
 def wheel_arc_forces(sinkage, slip, radius, width, k_c, k_phi, n, cohesion, phi_rad, K, a0, a1, rebound,
-                     mobilization, travel):
+                     mobilization, travel, b_is_patch=False):
     """Integrate Wong-Reece stresses over the contact arc.
 
     Returns (drawbar_pull_N, normal_load_N, resisting_torque_Nm, theta1_rad, theta2_rad). The torque is
@@ -71,7 +72,9 @@ def wheel_arc_forces(sinkage, slip, radius, width, k_c, k_phi, n, cohesion, phi_
     shear (0 for a wheel at rest, so a parked wheel gets no shear from the slip formula). ``travel`` in
     [-1, 1] is the regularised sign of the forward speed: the horizontal part of the normal stress on
     the leading arc is the compaction (rolling) resistance, which opposes travel and vanishes at rest
-    (the arc model describes a rolling wheel; a parked one is not pushed backwards).
+    (the arc model describes a rolling wheel; a parked one is not pushed backwards). ``b_is_patch``:
+    Bekker's b is the smaller dimension of the contact patch, min(width, R (sin th1 - sin th2)), as in
+    the seed paper; otherwise b is the wheel width (Wong's wheel formulas and the closed-form sinkage).
     """
     if sinkage <= 0.0:
         return 0.0, 0.0, 0.0, 0.0, 0.0
@@ -79,7 +82,8 @@ def wheel_arc_forces(sinkage, slip, radius, width, k_c, k_phi, n, cohesion, phi_
     theta1 = math.acos(1.0 - z / radius)
     theta2 = -rebound * theta1
     theta_m = max(min(max(a0 + a1 * slip, 0.0), 0.95) * theta1, theta2)
-    k_eq = k_c / width + k_phi
+    b = min(width, radius * (math.sin(theta1) - math.sin(theta2))) if b_is_patch else width
+    k_eq = k_c / b + k_phi
     tan_phi = math.tan(phi_rad)
     fx = 0.0
     compaction = 0.0
@@ -149,6 +153,9 @@ class BekkerParameters:
     # theta_m = (a0 + a1 s) theta_1 is the angle of maximum normal stress. 0, 0 is Bekker's classic
     # rigid wheel (each point carries the plate pressure of its depth, what the closed-form sinkage
     # assumes); Wong & Reece (1967) suggest a0 ~ 0.4, a1 ~ 0.15 for a rolling wheel.
+    # Bekker's b: "patch" = smaller dimension of the contact patch (the seed paper), "wheel_width" = the
+    # wheel width (Wong's rigid-wheel formulas, the closed-form sinkage)
+    characteristic_width: str = field(default="patch", metadata={"choices": ("patch", "wheel_width")})
     theta_m_a0: float = 0.0
     theta_m_a1: float = 0.0
     rebound_ratio: float = 0.0  # theta_2 = -rebound_ratio * theta_1
@@ -172,7 +179,8 @@ def lateral_force(load, contact_length, width, v_lateral, speed, cohesion, phi_r
 
 # Layout of the packed parameter vector handed to the compiled step (set up once per wheel).
 _PARAMS = ("radius_m", "width_m", "k_c", "k_phi", "n", "cohesion_Pa", "phi_rad", "K_m", "a0", "a1", "rebound",
-           "damping_N_s_per_m", "eps_m_per_s", "grouser_count", "grouser_height_m", "unit_weight_N_per_m3")
+           "damping_N_s_per_m", "eps_m_per_s", "grouser_count", "grouser_height_m", "unit_weight_N_per_m3",
+           "b_is_patch")
 
 
 @njit
@@ -195,7 +203,8 @@ def bekker_wheel_step(centre, rotation, velocity, omega, heights, x_min, y_min, 
     mobilization = min(1.0, speed / eps)
     travel = max(-1.0, min(1.0, v_forward / eps))
     pull, load, resist, theta1, theta2 = wheel_arc_forces(sinkage, slip, radius, width, p[2], p[3], p[4], p[5], p[6],
-                                                          p[7], p[8], p[9], p[10], mobilization, travel)
+                                                          p[7], p[8], p[9], p[10], mobilization, travel,
+                                                          p[16] > 0.5)
     # grouser 0 sits along the body x axis; its angle from straight down, positive towards the front
     body_x = rotation[:, 0]
     spin_angle = math.atan2(body_x[0] * e_x[0] + body_x[1] * e_x[1] + body_x[2] * e_x[2],
@@ -238,7 +247,8 @@ class BekkerSlave(ContactSlave):
                       eps_m_per_s=p.slip_speed_eps_m_per_s,
                       grouser_count=wheel.grouser_count if p.grousers else 0,
                       grouser_height_m=wheel.grouser_height_m,
-                      unit_weight_N_per_m3=soil.density_kg_per_m3 * wheel.gravity_m_per_s2)
+                      unit_weight_N_per_m3=soil.density_kg_per_m3 * wheel.gravity_m_per_s2,
+                      b_is_patch=1.0 if p.characteristic_width == "patch" else 0.0)
         self.packed = np.array([values[name] for name in _PARAMS], dtype=float)
 
     def do_step(self, t_s, step_s, state):

@@ -140,7 +140,7 @@ def read_dataclass(section: _Section, cls, base=None):
         elif isinstance(default, int):
             values[f.name] = section.integer(f.name)
         elif isinstance(default, str):
-            values[f.name] = section.string(f.name)
+            values[f.name] = section.string(f.name, choices=f.metadata.get("choices"))
         else:  # float or None (optional number)
             values[f.name] = section.number(f.name)
     section.done()

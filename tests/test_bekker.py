@@ -44,6 +44,18 @@ def test_compaction_resistance_matches_bekker():
         assert backwards == pytest.approx(-pull)  # the resistance opposes the travel
 
 
+def test_characteristic_width_of_the_patch():
+    """b = min(width, contact length): a short patch is stiffer than k_c/width says."""
+    soil = SOILS["paper_table1"]
+    z0 = 0.01
+    length = R * math.sin(math.acos(1 - z0 / R))  # 0.048 m < width
+    args = (R, B, soil.k_c_N_per_m_n1, soil.k_phi_N_per_m_n2, soil.n, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    width_b = wheel_arc_forces(z0, 0.0, *args, False)[1]
+    patch_b = wheel_arc_forces(z0, 0.0, *args, True)[1]
+    k = lambda b: soil.k_c_N_per_m_n1 / b + soil.k_phi_N_per_m_n2  # noqa: E731
+    assert patch_b / width_b == pytest.approx(k(length) / k(B), rel=1e-9)
+
+
 def test_fully_mobilised_cohesive_shear_torque():
     """Pure cohesion c, shear fully mobilised (K -> 0): T = R^2 b c (theta1 - theta2)."""
     c, z0 = 1500.0, 0.03
@@ -82,7 +94,8 @@ def test_grouser_thrust_is_rankine_passive_pressure():
 @pytest.mark.parametrize("soil_id, gravity", [("wong_dry_sand_LLL", 9.81), ("lunar_nominal_bekker", 3.71)])
 def test_rover_settles_at_the_closed_form_sinkage(run_in, soil_id, gravity):
     """A parked rover (wheels held by the servo at zero speed) sinks to Bekker's z0 under W = m g / 2."""
-    data = flat_rover({"type": "bekker", "grousers": False}, end_time_s=2.5, gravity=gravity)
+    data = flat_rover({"type": "bekker", "grousers": False, "characteristic_width": "wheel_width"}, end_time_s=2.5,
+                      gravity=gravity)
     data["terrain"]["soil"] = {"preset": soil_id}
     data["rover"]["wheel_defaults"]["drive"]["angular_velocity_rad_per_s"] = 0.0
     frame, summary = run_in(data)
