@@ -5,12 +5,14 @@
 from .bekker import BekkerParameters, BekkerSlave
 from .penalty import PenaltyParameters, PenaltySlave
 from .rigid import RigidParameters, RigidSlave
+from .scm import ScmParameters, ScmSlave
 from .zero import ZeroSlave
 
 SLAVE_TYPES = {
     "rigid": (RigidSlave, RigidParameters),
     "penalty": (PenaltySlave, PenaltyParameters),
     "bekker": (BekkerSlave, BekkerParameters),
+    "scm": (ScmSlave, ScmParameters),
     "none": (ZeroSlave, None),
 }
 
@@ -20,6 +22,6 @@ def make_slave(contact_spec):
     slave_cls, params_cls = SLAVE_TYPES[contact_spec.type]
     if params_cls is None:
         return slave_cls()
-    if contact_spec.type == "bekker":
+    if contact_spec.type in ("bekker", "scm"):
         return slave_cls(contact_spec.params, soil=contact_spec.soil)
     return slave_cls(contact_spec.params)

@@ -26,11 +26,13 @@ TERRAIN_TYPES = ("flat", "ramp", "height_map")
 # >= 0, and those in _STRICTLY_POSITIVE must be > 0.
 _SIGNED = {"height_m", "ramp_start_x_m", "start_x_m", "start_y_m", "angular_velocity_rad_per_s", "torque_Nm",
            "initial_speed_m_per_s", "ramp_angle_deg", "t0_s", "mount_position_m", "origin_m"}
+_MAX_90 = {"friction_angle_deg", "repose_angle_deg"}
 _STRICTLY_POSITIVE = {
     "end_time_s", "communication_step_s", "spacing_m", "radius_m", "width_m", "mass_kg", "chassis_mass_kg",
     "k_phi_N_per_m_n2", "n", "shear_modulus_K_m", "density_kg_per_m3", "stiffness_N_per_m",
     "friction_regularization_m_per_s", "slip_speed_eps_m_per_s", "servo_gain_Nm_s_per_rad", "torque_limit_Nm",
-    "gravity_m_per_s2", "effective_mass_kg", "spectral_radius", "newton_relative_tolerance"}
+    "gravity_m_per_s2", "effective_mass_kg", "spectral_radius", "newton_relative_tolerance", "repose_angle_deg",
+    "elastic_modulus_Pa_per_m", "grouser_thickness_m", "stiffness_per_step"}
 _MAX_ONE = {"restitution", "position_correction", "spectral_radius", "rebound_ratio"}
 
 
@@ -124,6 +126,8 @@ def check_number(value, path: str, name: str) -> float:
         raise ConfigError(path, f"must be >= 0, got {value:g}")
     if name in _MAX_ONE and value > 1:
         raise ConfigError(path, f"must be <= 1, got {value:g}")
+    if name in _MAX_90 and not value < 90:
+        raise ConfigError(path, f"must be below 90 deg, got {value:g}")
     return value
 
 

@@ -5,9 +5,10 @@ height z (world frame, z up). ``heights`` has shape (nx, ny). Between nodes the 
 ``surface_at`` returns its height and upward unit normal.
 
 Write path (for SCM and other deforming tiers): during a communication step a slave only *stages*
-height changes (``stage_height_change``); the orchestrator calls ``commit`` once after all slaves
-have stepped. Staged blocks are applied in sorted owner order, so every slave of a step sees the same
-surface and the result does not depend on the order of the wheels.
+changes (``stage_change``) to the heights or to other per-node soil layers (``layer``); the
+orchestrator calls ``commit`` once after all slaves have stepped. Staged blocks are applied in sorted
+owner order, so every slave of a step sees the same soil and the result does not depend on the order
+of the wheels.
 """
 from __future__ import annotations
 
@@ -24,9 +25,9 @@ class SoilParameters:
     """Bekker-Wong / Mohr-Coulomb / Janosi-Hanamoto soil parameters, SI units in the names.
 
     Defaults are the seed paper's Table 1 soil (DLR RMCS-13 simulant: k_c, k_phi, n, phi). Table 1
-    gives no cohesion, shear modulus or density; those defaults are the lunar nominal soil of Bekker
-    (1969, Apollo LRV design set: c = 170 Pa, K = 0.0178 m) and a loose granular bulk density of
-    1500 kg/m^3 (Wong 2008 quotes 1.5-1.7 t/m^3 for dry sands).
+    gives no cohesion, shear modulus, density or angle of repose; those defaults are the lunar nominal
+    soil of Bekker (1969, Apollo LRV design set: c = 170 Pa, K = 0.0178 m), a loose granular bulk density
+    of 1500 kg/m^3 (Wong 2008 quotes 1.5-1.7 t/m^3 for dry sands) and a repose angle equal to phi.
     """
 
     k_c_N_per_m_n1: float = 7075.0
@@ -36,10 +37,17 @@ class SoilParameters:
     friction_angle_deg: float = 38.0
     shear_modulus_K_m: float = 0.0178
     density_kg_per_m3: float = 1500.0
+    # Steepest slope loose soil keeps (SCM erosion). None: the friction angle, as the angle of repose
+    # of a loose cohesionless soil is close to its angle of internal friction.
+    repose_angle_deg: float | None = None
 
     @property
     def friction_angle_rad(self) -> float:
         return math.radians(self.friction_angle_deg)
+
+    @property
+    def repose_angle_rad(self) -> float:
+        return math.radians(self.friction_angle_deg if self.repose_angle_deg is None else self.repose_angle_deg)
 
 
 @njit
@@ -79,8 +87,11 @@ class HeightField:
         self.y_min_m = float(y_min_m)
         self.spacing_m = float(spacing_m)
         self.heights = heights
+        self.initial_heights = heights.copy()  # the undisturbed surface, for absolute sinkage and ruts
         self.soil = soil or SoilParameters()
-        self._staged: dict[str, list[tuple[int, int, np.ndarray]]] = {}
+        # per-node state of deforming soil models (e.g. SCM's plastic sinkage), same grid, made on demand
+        self.layers: dict[str, np.ndarray] = {"height": self.heights}
+        self._staged: dict[str, list[tuple[str, int, int, np.ndarray]]] = {}
 
     # -- geometry -------------------------------------------------------------------------------
     @property
@@ -109,15 +120,35 @@ class HeightField:
     def height_at(self, x: float, y: float) -> float:
         return self.surface_at(x, y)[0]
 
+    def layer(self, name: str, dtype=np.float64) -> np.ndarray:
+        """A per-node state array of the soil (zeros when first asked for). Read it freely; change it
+        only through ``stage_change`` so that every slave of a step sees the same state."""
+        if name not in self.layers:
+            self.layers[name] = np.zeros(self.heights.shape, dtype=dtype)
+        return self.layers[name]
+
+    @property
+    def memory_bytes(self) -> int:
+        return sum(a.nbytes for a in self.layers.values()) + self.initial_heights.nbytes
+
+    def volume_m3(self) -> float:
+        """Soil volume above z = 0 (m^3): heights integrated over the node areas."""
+        return float(self.heights.sum()) * self.spacing_m ** 2
+
     # -- staged write path ----------------------------------------------------------------------
-    def stage_height_change(self, owner: str, i0: int, j0: int, delta_m: np.ndarray) -> None:
-        """Stage adding ``delta_m`` (a block) to the heights at nodes [i0:i0+a, j0:j0+b]."""
-        delta_m = np.asarray(delta_m, dtype=np.float64)
-        a, b = delta_m.shape
+    def stage_change(self, owner: str, layer: str, i0: int, j0: int, delta: np.ndarray) -> None:
+        """Stage adding ``delta`` (a block) to ``layer`` at nodes [i0:i0+a, j0:j0+b]; applied at commit."""
+        delta = np.asarray(delta)
+        a, b = delta.shape
         nx, ny = self.heights.shape
         if i0 < 0 or j0 < 0 or i0 + a > nx or j0 + b > ny:
             raise ValueError(f"staged block of {owner!r} at ({i0},{j0}) size {a}x{b} leaves the {nx}x{ny} grid")
-        self._staged.setdefault(owner, []).append((i0, j0, delta_m.copy()))
+        if layer not in self.layers:
+            raise ValueError(f"staged block of {owner!r} names unknown terrain layer {layer!r}")
+        self._staged.setdefault(owner, []).append((layer, i0, j0, delta.copy()))
+
+    def stage_height_change(self, owner: str, i0: int, j0: int, delta_m: np.ndarray) -> None:
+        self.stage_change(owner, "height", i0, j0, delta_m)
 
     @property
     def has_staged_changes(self) -> bool:
@@ -126,8 +157,8 @@ class HeightField:
     def commit(self) -> None:
         """Apply all staged changes, owner by owner in sorted order, then clear the stage."""
         for owner in sorted(self._staged):
-            for i0, j0, delta in self._staged[owner]:
-                self.heights[i0:i0 + delta.shape[0], j0:j0 + delta.shape[1]] += delta
+            for layer, i0, j0, delta in self._staged[owner]:
+                self.layers[layer][i0:i0 + delta.shape[0], j0:j0 + delta.shape[1]] += delta
         self._staged.clear()
 
 
