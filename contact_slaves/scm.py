@@ -17,7 +17,9 @@ Per communication step, for the terrain nodes in a window around the wheel:
    delta - p_y/K_e and the surface H drops by the same amount. Unloading and reloading are elastic, so a
    rut carries a second wheel with little extra sinkage (multipass). b is the smaller dimension of the
    contact patch (its extent along the wheel's forward and lateral directions), as in Bekker's plate
-   law. Damping: ``damping_Pa_s_per_m`` times the node's sinkage rate.
+   law (from the patch's second moments: exact for a rectangle, smooth as nodes enter and leave).
+   The elastic branch is damped (``elastic_damping_ratio`` of the wheel on its elastic patch); plastic
+   flow is rate-free, as Bekker's law.
 3. **Shear.** Each node accumulates the shear displacement j (horizontal, world) from the slip velocity
    of the wheel surface over it; tau = (c + p tan phi)(1 - exp(-|j|/K)) opposes it (Janosi-Hanamoto).
    j is reset when the node leaves contact.
@@ -25,8 +27,9 @@ Per communication step, for the terrain nodes in a window around the wheel:
    area A/n_z of the node's projected area A = spacing^2; summed into force and torque about the
    centre. In the limit of a fine grid this is the Bekker arc integral of contact_slaves.bekker.
 5. **Bulldozing.** The plastically displaced volume times ``bulldozing_flow_fraction`` is spread evenly
-   over the ring of nodes just outside the contact patch (front, sides and rear); the rest is
-   compaction. With the fraction 1 volume is conserved.
+   over the ring of undisturbed nodes just outside the contact patch: front, sides, and rear while the
+   wheel first sinks in, but not back into the rut it leaves behind (nodes already compacted are not
+   in the ring). The rest is compaction. With the fraction 1 volume is conserved.
 6. **Erosion.** Then, in the window and outside the contact patch, pairs of neighbouring nodes steeper
    than the soil's angle of repose exchange a quarter of the excess height per sweep (volume-exact,
    order-free Jacobi sweeps) until no slope exceeds it or ``erosion_iterations`` is reached.
@@ -37,8 +40,9 @@ not depend on the wheel order. Per-step work is proportional to the window, not 
 
 Coupling: the elastic branch is the stiff part (K_e times the patch area). Held over a 1 ms step it is
 evaluated one step ahead from the twist (``prediction_steps``, as for the penalty tier), and K_e is
-bounded: K_e A_patch <= m_eff (0.3/h)^2 keeps it inside the stable range (1.7e8 Pa/m for the paper
-rover at 1 ms; the default 2e7 is well below). tests/test_scm.py checks a settled wheel does not chatter.
+bounded every step: K_e A_patch <= m_eff (0.3/h)^2, the stiffest contact the step carries stably (as in
+the rigid tier; about 1.9e8 Pa/m for the paper rover at 1 ms). Sub-stepping the slave was not needed.
+tests/test_scm.py checks that a settled wheel does not chatter.
 """
 from __future__ import annotations
 
@@ -61,13 +65,20 @@ LAYER_SHEAR_Y = "scm_shear_y_m"
 BODY_WHEEL = 0
 BODY_PLATE = 1  # a flat rectangular plate (bevameter / plate-sinkage tests)
 
-N_DIAGNOSTICS = 8
+N_DIAGNOSTICS = 9
 
 
 @dataclass(frozen=True)
 class ScmParameters:
-    elastic_modulus_Pa_per_m: float = 2.0e7
-    damping_Pa_s_per_m: float = 1.5e4
+    # Unloading/reloading stiffness. It must be well above Bekker's secant stiffness p/z, else the soil
+    # stays on the elastic branch and sinks less than Bekker says (measured: 2e7 gave 0.67 mm instead
+    # of 0.41 mm on LETE sand). Capped per step at m_eff (stiffness_per_step / h)^2 / A_patch for a stable
+    # coupling (1.9e8 for the paper rover at 1 ms).
+    elastic_modulus_Pa_per_m: float = 2.0e8
+    stiffness_per_step: float = 0.3
+    # damping ratio of the elastic branch (the wheel on its elastic patch, with m_eff); measured: the
+    # 1.5e4 Pa s/m of a fixed coefficient left a parked rover ringing at +-4 % of its load
+    elastic_damping_ratio: float = 0.5
     bulldozing: bool = True
     bulldozing_flow_fraction: float = 1.0  # 1: all displaced soil moves to the rim (no compaction)
     erosion: bool = True
@@ -81,22 +92,20 @@ class ScmParameters:
 
 # -- pure soil laws ------------------------------------------------------------------------------------
 @njit
-def node_pressure(delta, rate, plastic_sinkage, k_eq, n, elastic_modulus, damping, horizon):
+def node_pressure(delta, rate, plastic_sinkage, k_eq, n, elastic_modulus, elastic_damping, horizon):
     """Elasto-plastic Bekker response of one node.
 
-    Returns (pressure_Pa, plastic_increment_m): elastic K_e (delta + horizon rate) up to the yield
-    pressure k_eq (z_p + delta)^n, beyond which the node yields, keeping only the elastic part p_y/K_e
-    of the penetration; plus damping on the sinkage rate; never negative.
+    Returns (pressure_Pa, plastic_increment_m). The soil is a spring on the penetration,
+    K_e (delta + horizon rate), up to the yield pressure k_eq (z_p + delta)^n; beyond it the node yields:
+    p = p_y (Bekker's law is rate-free) and only the elastic part p_y/K_e of the penetration is kept.
+    On the elastic branch the spring is damped (c_e rate), the damped pressure capped at p_y. Never
+    negative.
     """
     yield_pressure = k_eq * (plastic_sinkage + delta) ** n
-    elastic = elastic_modulus * (delta + horizon * rate)
-    increment = 0.0
-    if elastic >= yield_pressure:
-        pressure = yield_pressure
-        increment = max(0.0, delta - yield_pressure / elastic_modulus)
-    else:
-        pressure = elastic
-    return max(0.0, pressure + damping * rate), increment
+    spring = elastic_modulus * (delta + horizon * rate)
+    if spring >= yield_pressure:
+        return yield_pressure, max(0.0, delta - yield_pressure / elastic_modulus)
+    return max(0.0, min(spring + elastic_damping * rate, yield_pressure)), 0.0
 
 
 @njit
@@ -191,12 +200,12 @@ def scm_body_step(body, centre, rotation, velocity, omega, heights, initial_heig
     geometry: wheel [radius, width, grouser count, grouser height, grouser thickness];
               plate [length along forward, width].
     soil: [k_c, k_phi, n, cohesion, tan phi, K, tan repose].
-    model: [K_e, damping, bulldozing (0/1), flow fraction, erosion (0/1), erosion sweeps, margin nodes,
-            prediction steps, erosion tolerance].
+    model: [K_e, elastic damping ratio, bulldozing (0/1), flow fraction, erosion (0/1), erosion sweeps, margin nodes,
+            prediction steps, erosion tolerance, effective mass (kg), stiffness per step].
     Returns (force, torque, diagnostics, i0, j0, d_height, d_plastic, d_shear_x, d_shear_y); the deltas
     cover the window [i0:i0+a, j0:j0+b]. Diagnostics: sinkage (deepest rim point over a node in contact
     below the undisturbed surface ``initial_heights``; grousers not counted), contact nodes, contact area, characteristic width b,
-    displaced volume, bulldozed volume, erosion sweeps, vertical load.
+    displaced volume, bulldozed volume, erosion sweeps, vertical load, elastic modulus used.
     """
     nx, ny = heights.shape
     axle = rotation[:, 1]
@@ -240,7 +249,8 @@ def scm_body_step(body, centre, rotation, velocity, omega, heights, initial_heig
     point_l = np.zeros((ni, nj))
     point_w = np.zeros((ni, nj))
     rim_w = np.zeros((ni, nj))
-    u_lo, u_hi, l_lo, l_hi = math.inf, -math.inf, math.inf, -math.inf
+    count = 0
+    su = suu = sl = sll = 0.0
     for a in range(ni):
         x = x_min + (i0 + a) * spacing - centre[0]
         for b in range(nj):
@@ -272,17 +282,31 @@ def scm_body_step(body, centre, rotation, velocity, omega, heights, initial_heig
             normal_u[a, b], normal_w[a, b] = nu, max(nw, 0.2)
             point_u[a, b], point_l[a, b], point_w[a, b] = u, lateral, w
             rim_w[a, b] = rim
-            u_lo, u_hi = min(u_lo, u), max(u_hi, u)
-            l_lo, l_hi = min(l_lo, lateral), max(l_hi, lateral)
+            count += 1
+            su += u
+            suu += u * u
+            sl += lateral
+            sll += lateral * lateral
 
     # pass 2: pressure, shear, forces
     area = spacing * spacing
     characteristic = 0.0
     displaced = 0.0
     contact_nodes = 0
-    if u_hi >= u_lo:
-        characteristic = min(u_hi - u_lo + spacing, l_hi - l_lo + spacing)
+    if count > 0:
+        # patch extent from its second moments: sqrt(12 var + dx^2) is exactly N dx for N nodes in a row,
+        # and a node flickering at the edge moves it by a fraction of dx, not by dx (a bounding box would
+        # make k_c/b jump and the load chatter)
+        var_u = max(suu / count - (su / count) ** 2, 0.0)
+        var_l = max(sll / count - (sl / count) ** 2, 0.0)
+        length = math.sqrt(12.0 * var_u + spacing * spacing)
+        breadth = math.sqrt(12.0 * var_l + spacing * spacing)
+        characteristic = min(length, breadth)
         k_eq = soil[0] / characteristic + soil[1]
+        patch_area = count * area
+        elastic = min(model[0], model[9] * (model[10] / step_s) ** 2 / patch_area)
+        elastic_damping = 2.0 * model[1] * math.sqrt(elastic * model[9] / patch_area)
+        diagnostics[8] = elastic
         horizon = model[7] * step_s
         for a in range(ni):
             for b in range(nj):
@@ -299,9 +323,11 @@ def scm_body_step(body, centre, rotation, velocity, omega, heights, initial_heig
                 vy = velocity[1] + omega[2] * rx - omega[0] * rz
                 vz = velocity[2] + omega[0] * ry - omega[1] * rx
                 nxw, nyw, nzw = normal_u[a, b] * fx, normal_u[a, b] * fy, normal_w[a, b]
-                rate = -vz
-                pressure, increment = node_pressure(delta[a, b], rate, plastic[i, j], k_eq, soil[2], model[0],
-                                                    model[1], horizon)
+                # penetration rate of the vertical ray: the surface z_b(u) moves with the centre; the
+                # rim shape does not turn with the wheel (dz_b/du = -n_u/n_w)
+                rate = -velocity[2] - (normal_u[a, b] / normal_w[a, b]) * (velocity[0] * fx + velocity[1] * fy)
+                pressure, increment = node_pressure(delta[a, b], rate, plastic[i, j], k_eq, soil[2], elastic,
+                                                    elastic_damping, horizon)
                 if increment > 0.0:
                     d_plastic[a, b] = increment
                     d_height[a, b] = -increment
@@ -339,19 +365,24 @@ def scm_body_step(body, centre, rotation, velocity, omega, heights, initial_heig
     # bulldozing: displaced soil to the ring just outside the patch
     bulldozed = 0.0
     if model[2] > 0.5 and displaced > 0.0:
+        # the ring: nodes next to the patch, not in contact, never compacted: soil is pushed onto
+        # undisturbed ground (front, sides, and at first the rear), not back into the rut just made
         ring = np.zeros((ni, nj), dtype=np.bool_)
         ring_count = 0
-        for a in range(ni):
-            for b in range(nj):
-                if in_contact[a, b]:
-                    continue
-                for da in range(-1, 2):
-                    for db in range(-1, 2):
-                        aa, bb = a + da, b + db
-                        if 0 <= aa < ni and 0 <= bb < nj and in_contact[aa, bb]:
-                            ring[a, b] = True
-                if ring[a, b]:
-                    ring_count += 1
+        for virgin_only in (True, False):  # fall back to any neighbour if no undisturbed one is left
+            for a in range(ni):
+                for b in range(nj):
+                    if in_contact[a, b] or (virgin_only and plastic[i0 + a, j0 + b] > 0.0):
+                        continue
+                    for da in range(-1, 2):
+                        for db in range(-1, 2):
+                            aa, bb = a + da, b + db
+                            if 0 <= aa < ni and 0 <= bb < nj and in_contact[aa, bb]:
+                                ring[a, b] = True
+                    if ring[a, b]:
+                        ring_count += 1
+            if ring_count > 0:
+                break
         if ring_count > 0:
             bulldozed = model[3] * displaced
             lift = bulldozed / (ring_count * area)
@@ -384,10 +415,11 @@ def soil_vector(soil: SoilParameters) -> np.ndarray:
                      math.tan(soil.friction_angle_rad), soil.shear_modulus_K_m, math.tan(soil.repose_angle_rad)])
 
 
-def model_vector(params: ScmParameters) -> np.ndarray:
-    return np.array([params.elastic_modulus_Pa_per_m, params.damping_Pa_s_per_m, float(params.bulldozing),
+def model_vector(params: ScmParameters, effective_mass_kg: float) -> np.ndarray:
+    return np.array([params.elastic_modulus_Pa_per_m, params.elastic_damping_ratio, float(params.bulldozing),
                      params.bulldozing_flow_fraction, float(params.erosion), float(params.erosion_iterations),
-                     float(params.margin_nodes), params.prediction_steps, params.erosion_tolerance_m])
+                     float(params.margin_nodes), params.prediction_steps, params.erosion_tolerance_m,
+                     effective_mass_kg, params.stiffness_per_step])
 
 
 def stage_scm_changes(terrain, owner, i0, j0, d_height, d_plastic, d_shear_x, d_shear_y):
@@ -410,7 +442,8 @@ class ScmSlave(ContactSlave):
     """SCM contact of one wheel on the shared deformable terrain."""
 
     diagnostic_names = ("sinkage_m", "slip", "wheel_load_N", "contact_area_m2", "contact_nodes",
-                        "characteristic_width_m", "displaced_volume_m3", "bulldozed_volume_m3", "erosion_sweeps")
+                        "characteristic_width_m", "displaced_volume_m3", "bulldozed_volume_m3", "erosion_sweeps",
+                        "elastic_modulus_Pa_per_m")
 
     def __init__(self, params: ScmParameters | None = None, soil: SoilParameters | None = None):
         self.params = params or ScmParameters()
@@ -423,7 +456,7 @@ class ScmSlave(ContactSlave):
         self.geometry = np.array([wheel.radius_m, wheel.width_m, float(wheel.grouser_count), wheel.grouser_height_m,
                                   self.params.grouser_thickness_m])
         self.soil_values = soil_vector(self.soil)
-        self.model_values = model_vector(self.params)
+        self.model_values = model_vector(self.params, max(wheel.supported_mass_kg, wheel.mass_kg))
         self.owner = f"scm:{wheel.wheel_id}"
 
     def do_step(self, t_s, step_s, state):
@@ -439,8 +472,8 @@ class ScmSlave(ContactSlave):
         forward = np.cross(axle, (0.0, 0.0, 1.0))
         slip = slip_ratio(spin, self.wheel.radius_m, float(state.velocity_m_per_s.dot(forward)),
                           self.params.slip_speed_eps_m_per_s)
-        sinkage, nodes, area, width, displaced, bulldozed, sweeps, load = diag.tolist()
+        sinkage, nodes, area, width, displaced, bulldozed, sweeps, load, elastic = diag.tolist()
         return StepResult(Wrench(force, torque), {
             "sinkage_m": sinkage, "slip": slip, "wheel_load_N": load, "contact_area_m2": area,
             "contact_nodes": nodes, "characteristic_width_m": width, "displaced_volume_m3": displaced,
-            "bulldozed_volume_m3": bulldozed, "erosion_sweeps": sweeps})
+            "bulldozed_volume_m3": bulldozed, "erosion_sweeps": sweeps, "elastic_modulus_Pa_per_m": elastic})

@@ -22,8 +22,8 @@ def _slave_types():
 def _print_summary(summary, out_dir):
     print(f"scenario {summary['scenario']}: simulated {summary['simulated_time_s']:.3f} s in "
           f"{summary['steps']} steps; wall {summary['wall_time_s']:.2f} s, cpu {summary['cpu_time_s']:.2f} s "
-          f"(first step {summary['first_step_cpu_time_s']:.2f} s: set-up, kernel compilation), "
-          f"cpu/sim {summary['cpu_per_sim']:.4f} after it")
+          f"(first step {summary['first_step_cpu_time_s']:.2f} s: set-up, kernel compilation); "
+          f"cpu/sim of the stepping {summary['cpu_per_sim']:.4f}")
     for wheel_id, stats in summary["wheels"].items():
         sinkage, slip, load = (stats[f"mean_{k}"] for k in ("sinkage_m", "slip", "wheel_load_N"))
         if sinkage is None:  # a slave that reports no diagnostics
@@ -31,7 +31,7 @@ def _print_summary(summary, out_dir):
             continue
         print(f"  wheel {wheel_id:<8} {stats['contact']:<8} mean sinkage {1000 * sinkage:7.2f} mm"
               f"  mean slip {slip:+.3f}  mean load {load:8.2f} N")
-    print(f"results in {out_dir}/ (timeseries.csv, summary.json)")
+    print(f"results in {out_dir}/ (timeseries.csv, summary.json, {', '.join(summary['outputs']['terrain'])})")
 
 
 def main(argv=None) -> int:

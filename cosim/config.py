@@ -227,6 +227,7 @@ class Scenario:
     rover: dict  # chassis and start values, keys as in master.RoverParameters
     wheels: tuple[WheelEntry, ...]
     output_dir: str
+    terrain_snapshot_every_s: float = 0.0  # 0: snapshots at the start and the end only
     source: dict = field(default_factory=dict, compare=False)
 
 
@@ -383,11 +384,17 @@ def parse_scenario(data, slave_types: dict, base_dir: Path = Path("."), name: st
     rover, wheels = _read_rover(top.section("rover", required=True), slave_types)
     output = top.section("output")
     output_dir = output.string("dir", f"results/{name}")
+    snapshot_every = output.number("terrain_snapshot_every_s", 0.0)
+    if snapshot_every > 0:
+        steps = snapshot_every / sim.communication_step_s
+        if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+            raise ConfigError(output.key_path("terrain_snapshot_every_s"),
+                              f"must be a whole number of communication steps ({sim.communication_step_s:g} s)")
     output.done()
     scenario_name = top.string("name", name)
     top.string("description", "")
     top.done()
-    return Scenario(scenario_name, sim, gravity, terrain, rover, wheels, output_dir, source=data)
+    return Scenario(scenario_name, sim, gravity, terrain, rover, wheels, output_dir, snapshot_every, source=data)
 
 
 class _UniqueKeySafeLoader(yaml.SafeLoader):

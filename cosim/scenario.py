@@ -19,6 +19,7 @@ from .orchestrator import FixedStepOrchestrator
 from .recorder import CsvRecorder, ProgressBar
 from .slave import SlaveProxy
 from .terrain import HeightField, flat_terrain, load_height_map, ramp_terrain
+from .terrain_output import TerrainSnapshots
 
 
 def build_terrain(spec: TerrainSpec) -> HeightField:
@@ -80,14 +81,16 @@ def _versions() -> dict[str, str]:
     return versions
 
 
-class _FirstStepClock:
-    """Notes the CPU time when the first communication step is done."""
+class _StepClock:
+    """Notes the CPU time when the first and the latest communication step are done."""
 
-    cpu_s = None
+    first_cpu_s = last_cpu_s = None
+    first_n = last_n = 0
 
     def on_step(self, n, t_s, states, results, master):
-        if self.cpu_s is None:
-            self.cpu_s = time.process_time()
+        self.last_cpu_s, self.last_n = time.process_time(), n
+        if self.first_cpu_s is None:
+            self.first_cpu_s, self.first_n = self.last_cpu_s, n
 
     def close(self, error):
         pass
@@ -114,12 +117,15 @@ def run_scenario(scenario: Scenario, out_dir=None, progress: bool = True, extra_
     slaves = build_slaves(scenario)
     recorder = CsvRecorder(out / "timeseries.csv", master.wheel_ids,
                            {s.wheel_id: s.diagnostic_names for s in slaves}, sim.n_steps, sim.record_every_steps)
-    first_step = _FirstStepClock()
-    observers = [first_step, recorder, *extra_observers]
+    clock = _StepClock()
+    snapshots = TerrainSnapshots(terrain, out, sim.n_steps,
+                                 int(round(scenario.terrain_snapshot_every_s / sim.communication_step_s)), sim.t0_s)
+    observers = [clock, recorder, snapshots, *extra_observers]
     if progress:
         observers.append(ProgressBar(sim.n_steps, sim.end_time_s))
     orchestrator = FixedStepOrchestrator(master, slaves, terrain, sim.communication_step_s, sim.n_steps,
                                          sim.t0_s, observers)
+    initial_volume = terrain.volume_m3()
     wall0, cpu0 = time.perf_counter(), time.process_time()
     error = None
     try:
@@ -130,9 +136,11 @@ def run_scenario(scenario: Scenario, out_dir=None, progress: bool = True, extra_
     finally:
         wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
         simulated = orchestrator.steps_done * sim.communication_step_s
-        # the first step carries set-up and numba compilation (or cache loading); the ratio leaves it out
-        first_cpu = (first_step.cpu_s - cpu0) if first_step.cpu_s is not None else cpu
-        steady_sim = simulated - sim.communication_step_s
+        # the ratio covers the stepping only: not the set-up and numba compilation (or cache loading) in
+        # the first step, nor writing the final outputs
+        first_cpu = (clock.first_cpu_s - cpu0) if clock.first_cpu_s is not None else cpu
+        stepped_cpu = (clock.last_cpu_s - clock.first_cpu_s) if clock.first_cpu_s is not None else 0.0
+        steady_sim = (clock.last_n - clock.first_n) * sim.communication_step_s
         summary = {
             "scenario": scenario.name,
             "status": "ok" if error is None else "failed",
@@ -142,11 +150,13 @@ def run_scenario(scenario: Scenario, out_dir=None, progress: bool = True, extra_
             "wall_time_s": wall,
             "cpu_time_s": cpu,
             "first_step_cpu_time_s": first_cpu,
-            "cpu_per_sim": (cpu - first_cpu) / steady_sim if steady_sim > 0 else None,
+            "cpu_per_sim": stepped_cpu / steady_sim if steady_sim > 0 else None,
             "wheels": {w.wheel_id: {"contact": w.contact.type, **{f"mean_{k}": v for k, v in
                                                                    recorder.means()[w.wheel_id].items()}}
                        for w in scenario.wheels},
-            "outputs": {"timeseries": "timeseries.csv"},
+            "outputs": {"timeseries": "timeseries.csv", "terrain": snapshots.files},
+            "terrain": {"shape": list(terrain.shape), "spacing_m": terrain.spacing_m,
+                        "memory_bytes": terrain.memory_bytes, "volume_change_m3": terrain.volume_m3() - initial_volume},
             "versions": _versions(),
             "host": {"machine": platform.machine(), "cpus": os.cpu_count()},
             "config": scenario.source,

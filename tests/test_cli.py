@@ -155,8 +155,9 @@ def test_summary(good_run):
     assert summary["steps"] == round(end / good_run["data"]["simulation"]["communication_step_s"])
     h = good_run["data"]["simulation"]["communication_step_s"]
     assert 0 <= summary["first_step_cpu_time_s"] <= summary["cpu_time_s"]
-    assert summary["cpu_per_sim"] == pytest.approx(
-        (summary["cpu_time_s"] - summary["first_step_cpu_time_s"]) / (summary["simulated_time_s"] - h))
+    # cpu/sim covers the stepping after the first step (set-up, compilation) and before the outputs
+    stepping_cpu = summary["cpu_per_sim"] * (summary["simulated_time_s"] - h)
+    assert 0 < stepping_cpu <= summary["cpu_time_s"] - summary["first_step_cpu_time_s"] + 1e-9
     assert summary["config"] == good_run["data"]
     df = pd.read_csv(good_run["out"] / "timeseries.csv")
     assert set(summary["wheels"]) == {"front", "rear"}
