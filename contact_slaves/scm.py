@@ -84,7 +84,7 @@ class ScmParameters:
     erosion: bool = True
     erosion_iterations: int = 30
     erosion_tolerance_m: float = 1e-5  # 0.03 deg of slope at a 1 cm grid
-    margin_nodes: int = 4  # window margin beyond the wheel footprint (ring + erosion)
+    margin_nodes: int = 6  # window margin beyond the footprint (ring + erosion); 4 left a pile steeper than repose at the window edge
     grouser_thickness_m: float = 0.005
     prediction_steps: float = 1.0
     slip_speed_eps_m_per_s: float = 0.02
@@ -215,20 +215,23 @@ def scm_body_step(body, centre, rotation, velocity, omega, heights, initial_heig
     ax, ay = -fy, fx  # horizontal lateral = z x forward
     if body == BODY_WHEEL:
         radius, width = geometry[0], geometry[1]
-        reach = math.sqrt((radius + geometry[3]) ** 2 + 0.25 * width * width)
+        half_length = radius + geometry[3]
         body_x = rotation[:, 0]
         spin_angle = math.atan2(body_x[0] * fx + body_x[1] * fy, -body_x[2])
         corners, u_range, active = _grouser_bands(spin_angle, int(geometry[2]), radius, geometry[3],
                                                   max(geometry[4], spacing))
     else:
         radius, width = 0.5 * geometry[0], geometry[1]
-        reach = math.sqrt(radius * radius + 0.25 * width * width)
+        half_length = radius
         corners, u_range, active = _grouser_bands(0.0, 0, 1.0, 0.0, 0.0)
+    # window: the footprint's bounding box (forward half-length, lateral half-width) plus a margin
+    reach_x = half_length * abs(fx) + 0.5 * width * abs(ax)
+    reach_y = half_length * abs(fy) + 0.5 * width * abs(ay)
     margin = int(model[6]) + 1
-    i0 = max(int(math.floor((centre[0] - reach - x_min) / spacing)) - margin, 0)
-    i1 = min(int(math.ceil((centre[0] + reach - x_min) / spacing)) + margin + 1, nx)
-    j0 = max(int(math.floor((centre[1] - reach - y_min) / spacing)) - margin, 0)
-    j1 = min(int(math.ceil((centre[1] + reach - y_min) / spacing)) + margin + 1, ny)
+    i0 = max(int(math.floor((centre[0] - reach_x - x_min) / spacing)) - margin, 0)
+    i1 = min(int(math.ceil((centre[0] + reach_x - x_min) / spacing)) + margin + 1, nx)
+    j0 = max(int(math.floor((centre[1] - reach_y - y_min) / spacing)) - margin, 0)
+    j1 = min(int(math.ceil((centre[1] + reach_y - y_min) / spacing)) + margin + 1, ny)
     ni, nj = max(i1 - i0, 0), max(j1 - j0, 0)
     d_height = np.zeros((ni, nj))
     d_plastic = np.zeros((ni, nj))
