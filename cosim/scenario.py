@@ -43,7 +43,7 @@ def wheels_in_canonical_order(scenario: Scenario):
 
 
 def build_master(scenario: Scenario, terrain: HeightField):
-    from master import DriveParameters, ExudynRover, RoverParameters, SolverParameters, WheelParameters
+    from master import DriveParameters, RoverParameters, SolverParameters, WheelParameters, build_rover
 
     wheels = tuple(WheelParameters(w.wheel_id, w.mount_position_m, drive=DriveParameters(**w.drive), **w.geometry)
                    for w in wheels_in_canonical_order(scenario))
@@ -51,7 +51,7 @@ def build_master(scenario: Scenario, terrain: HeightField):
     sim = scenario.simulation
     solver = SolverParameters(sim.master_substeps, sim.integrator, sim.spectral_radius, sim.newton_relative_tolerance)
     check_start_on_terrain(scenario, terrain)
-    return ExudynRover(rover, solver, terrain.surface_at)
+    return build_rover(rover, solver, terrain.surface_at)
 
 
 def check_start_on_terrain(scenario: Scenario, terrain: HeightField) -> None:

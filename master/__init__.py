@@ -1,4 +1,6 @@
 """The multibody master: an Exudyn rover (chassis + N wheels on revolute joints)."""
-from .rover import DriveParameters, ExudynRover, RoverParameters, SolverParameters, WheelParameters
+from .rover import (DriveParameters, ExudynMaster, ExudynRover, RoverParameters, SolverParameters, WheelParameters,
+                    build_rover)
 
-__all__ = ["DriveParameters", "ExudynRover", "RoverParameters", "SolverParameters", "WheelParameters"]
+__all__ = ["DriveParameters", "ExudynMaster", "ExudynRover", "RoverParameters", "SolverParameters", "WheelParameters",
+           "build_rover"]

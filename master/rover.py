@@ -3,8 +3,8 @@
 Model (world frame of cosim.contract: z up, x forward, y left):
 
 * chassis: a rigid box (mass, size) whose centre starts at (start_x, start_y, z0), z0 chosen so that
-  the lowest wheel rim point is ``clearance_m`` above the terrain; optionally held in the x-z plane
-  (``planar``, for single-track models) or fixed to the ground (``fixed_chassis``, benchmarks);
+  the lowest wheel rim point is ``clearance_m`` above the terrain; optionally fixed to the ground
+  (``fixed_chassis``, benchmarks). ``planar`` models (single tracks) use master.planar instead;
 * wheels: rigid cylinders (axis y), each on a revolute joint about the chassis y axis at its mounting
   point (chassis frame offsets);
 * drive: per wheel a torsional spring-damper between chassis and wheel used as a velocity servo,
@@ -79,8 +79,8 @@ class RoverParameters:
     clearance_m: float = 0.0
     initial_speed_m_per_s: float = 0.0
     fixed_chassis: bool = False
-    # Keep the chassis in the x-z plane (no lateral motion, roll or yaw): the paper's two-wheel single
-    # track stands for one side of a symmetric rover and is, on its own, a bicycle that falls over.
+    # Motion in the x-z plane only (master.planar): the paper's two-wheel single track stands for one
+    # side of a symmetric rover and is, on its own in 3D, a bicycle that falls over.
     planar: bool = False
     gravity_m_per_s2: float = 9.81
 
@@ -143,7 +143,7 @@ def rotation_vector_states(q, q_t, q_ref, first_indices):
 
 
 class _Drive:
-    """One wheel's servo: holds the Exudyn connector and its saturation state."""
+    """One wheel's servo on a torsional spring-damper connector (3D): its gain cap and readings."""
 
     def __init__(self, mbs, connector, params: DriveParameters):
         self.mbs, self.connector, self.params = mbs, connector, params
@@ -160,6 +160,13 @@ class _Drive:
         # connector torque acts on marker 1 (wheel) with the opposite sign
         self.mbs.SetObjectParameter(self.connector, "torque", -constant_torque_on_wheel)
 
+    def relative_spin(self) -> float:
+        """Wheel spin about its axle relative to the chassis (rad/s, + = forward)."""
+        return float(self.mbs.GetObjectOutput(self.connector, _OUT.AngularVelocityLocal))
+
+    def torque_on_wheel(self) -> float:
+        return -float(self.mbs.GetObjectOutput(self.connector, _OUT.TorqueLocal))
+
     def update(self) -> None:
         """Cap the servo's damping at limit / |speed error|, once per communication step.
 
@@ -169,7 +176,7 @@ class _Drive:
         more than the servo's linear range limit / gain unless gain < I / h (16 N m s/rad here).
         """
         p = self.params
-        error = p.angular_velocity_rad_per_s - float(self.mbs.GetObjectOutput(self.connector, _OUT.AngularVelocityLocal))
+        error = p.angular_velocity_rad_per_s - self.relative_spin()
         gain = p.servo_gain_Nm_s_per_rad
         if gain * abs(error) > p.torque_limit_Nm:
             gain = p.torque_limit_Nm / abs(error)
@@ -177,12 +184,9 @@ class _Drive:
             self.mbs.SetObjectParameter(self.connector, "damping", gain)
             self.gain = gain
 
-    def torque_on_wheel(self) -> float:
-        return -float(self.mbs.GetObjectOutput(self.connector, _OUT.TorqueLocal))
 
-
-class ExudynRover:
-    """The master: builds the rover, exposes wheel states, applies wrenches, advances time."""
+class ExudynMaster:
+    """What the 3D and the planar rover share: set-up data, start placement, drives and the time loop."""
 
     def __init__(self, params: RoverParameters, solver: SolverParameters, ground_surface):
         """``ground_surface(x, y) -> (height_m, upward unit normal)`` places the rover on the terrain."""
@@ -190,9 +194,12 @@ class ExudynRover:
         self.wheel_ids = [w.wheel_id for w in params.wheels]
         self.SC = exu.SystemContainer()
         self.mbs = self.SC.AddSystem()
+        self.drives: list = []
         self._build(ground_surface)
 
-    # -- model -----------------------------------------------------------------------------------
+    def _build(self, ground_surface):
+        raise NotImplementedError
+
     def _start_height(self, ground_surface, wheel: WheelParameters) -> float:
         """Chassis height at which this wheel's rim is ``clearance_m`` from the local surface plane."""
         p = self.params
@@ -200,46 +207,9 @@ class ExudynRover:
         # an upright wheel touches a plane of normal n at R / n_z above the surface point below its centre
         return height + (wheel.radius_m + p.clearance_m) / normal[2] - wheel.mount_position_m[2]
 
-    def _build(self, ground_surface):
-        p, mbs = self.params, self.mbs
-        gravity = [0.0, 0.0, -p.gravity_m_per_s2]
-        centre_z = max(self._start_height(ground_surface, w) for w in p.wheels)
-        centre = np.array([p.start_x_m, p.start_y_m, centre_z])
-        v0 = [p.initial_speed_m_per_s, 0.0, 0.0]
-        chassis_density = p.chassis_mass_kg / float(np.prod(p.chassis_size_m))
-        self.chassis = mbs.CreateRigidBody(inertia=InertiaCuboid(chassis_density, list(p.chassis_size_m)),
-                                           referencePosition=list(centre), initialVelocity=v0, gravity=gravity,
-                                           nodeType=_NODE_TYPE)
-        self.chassis_node = mbs.GetObject(self.chassis)["nodeNumber"]
-        if p.fixed_chassis or p.planar:
-            locked = [1, 1, 1, 1, 1, 1] if p.fixed_chassis else [0, 1, 0, 1, 0, 1]
-            mbs.CreateGenericJoint(itemNumbers=[mbs.CreateGround(), self.chassis], position=list(centre),
-                                   constrainedAxes=locked, useGlobalFrame=True)
-        self.wheel_nodes, self.force_loads, self.torque_loads, self.drives = [], [], [], []
-        for w in p.wheels:
-            mount = centre + np.array(w.mount_position_m)
-            volume = math.pi * w.radius_m ** 2 * w.width_m
-            body = mbs.CreateRigidBody(
-                inertia=InertiaCylinder(w.mass_kg / volume, w.width_m, w.radius_m, axis=1),
-                referencePosition=list(mount), initialVelocity=v0,
-                initialAngularVelocity=[0.0, p.initial_speed_m_per_s / w.radius_m, 0.0], gravity=gravity,
-                nodeType=_NODE_TYPE)
-            mbs.CreateRevoluteJoint(itemNumbers=[self.chassis, body], position=list(mount), axis=[0, 1, 0],
-                                    useGlobalFrame=True)
-            centre_marker = mbs.AddMarker(MarkerBodyRigid(bodyNumber=body, localPosition=[0.0, 0.0, 0.0]))
-            self.force_loads.append(mbs.AddLoad(LoadForceVector(markerNumber=centre_marker, loadVector=[0, 0, 0])))
-            self.torque_loads.append(mbs.AddLoad(LoadTorqueVector(markerNumber=centre_marker, loadVector=[0, 0, 0])))
-            on_chassis = mbs.AddMarker(MarkerBodyRigid(
-                bodyNumber=self.chassis, localHT=exu.HT(rotation=_AXLE_Z_TO_Y, translation=list(w.mount_position_m))))
-            on_wheel = mbs.AddMarker(MarkerBodyRigid(bodyNumber=body, localHT=exu.HT(rotation=_AXLE_Z_TO_Y,
-                                                                                     translation=[0, 0, 0])))
-            connector = mbs.AddObject(ObjectConnectorTorsionalSpringDamper(
-                markerNumbers=[on_chassis, on_wheel], velocityOffset=w.drive.angular_velocity_rad_per_s))
-            self.drives.append(_Drive(mbs, connector, w.drive))
-            self.wheel_nodes.append(mbs.GetObject(body)["nodeNumber"])
-        mbs.Assemble()
-        self._wheel_indices = np.array([mbs.GetNodeODE2Index(n) for n in self.wheel_nodes], dtype=np.int64)
-        self._q_ref = np.asarray(mbs.systemData.GetODE2Coordinates(configuration=exu.ConfigurationType.Reference))
+    def _start_centre(self, ground_surface) -> np.ndarray:
+        p = self.params
+        return np.array([p.start_x_m, p.start_y_m, max(self._start_height(ground_surface, w) for w in p.wheels)])
 
     def wheel_specs(self) -> list[WheelSpec]:
         p = self.params
@@ -247,36 +217,10 @@ class ExudynRover:
         return [WheelSpec(w.wheel_id, w.radius_m, w.width_m, w.mass_kg, w.grouser_count, w.grouser_height_m,
                           supported_mass_kg=share, gravity_m_per_s2=p.gravity_m_per_s2) for w in p.wheels]
 
-    # -- coupling --------------------------------------------------------------------------------
-    def wheel_states(self, t_s: float) -> list[WheelState]:
-        data = self.mbs.systemData
-        positions, rotations, velocities, omegas = rotation_vector_states(
-            data.GetODE2Coordinates(), data.GetODE2Coordinates_t(), self._q_ref, self._wheel_indices)
-        return [WheelState(wid, t_s, positions[k], rotations[k], velocities[k], omegas[k])
-                for k, wid in enumerate(self.wheel_ids)]
-
-    def apply_wrenches(self, wrenches) -> None:
-        set_load = self.mbs.SetLoadParameter
-        for force_load, torque_load, wrench in zip(self.force_loads, self.torque_loads, wrenches):
-            set_load(force_load, "loadVector", wrench.force_N)
-            set_load(torque_load, "loadVector", wrench.torque_Nm)
-
     def _update_drives(self) -> None:
         for drive in self.drives:
             if drive.params.mode == "velocity":
                 drive.update()
-
-    def observe(self) -> dict[str, float]:
-        """Chassis state and drive torques for the recorder (SI units in the names)."""
-        get = self.mbs.GetNodeOutput
-        pos = get(self.chassis_node, _OUT.Position)
-        vel = get(self.chassis_node, _OUT.Velocity)
-        row = {"chassis.x_m": pos[0], "chassis.y_m": pos[1], "chassis.z_m": pos[2],
-               "chassis.vx_m_per_s": vel[0], "chassis.vy_m_per_s": vel[1], "chassis.vz_m_per_s": vel[2],
-               "chassis.speed_m_per_s": float(np.linalg.norm(vel))}
-        for wid, drive in zip(self.wheel_ids, self.drives):
-            row[f"{wid}.drive_torque_Nm"] = drive.torque_on_wheel()
-        return row
 
     # -- time --------------------------------------------------------------------------------------
     def advance(self, t0_s: float, step_s: float, n_steps: int, at_communication_point) -> None:
@@ -349,3 +293,82 @@ class ExudynRover:
         s.show.computationTime = False
         s.show.statistics = False
         return s
+
+
+def build_rover(params: RoverParameters, solver: SolverParameters, ground_surface) -> ExudynMaster:
+    """The 3D rover, or the planar one for ``params.planar``."""
+    if params.planar:
+        from .planar import PlanarExudynRover
+
+        return PlanarExudynRover(params, solver, ground_surface)
+    return ExudynRover(params, solver, ground_surface)
+
+
+class ExudynRover(ExudynMaster):
+    """The 3D master: builds the rover, exposes wheel states, applies wrenches, advances time."""
+
+    # -- model -----------------------------------------------------------------------------------
+    def _build(self, ground_surface):
+        p, mbs = self.params, self.mbs
+        gravity = [0.0, 0.0, -p.gravity_m_per_s2]
+        centre = self._start_centre(ground_surface)
+        v0 = [p.initial_speed_m_per_s, 0.0, 0.0]
+        chassis_density = p.chassis_mass_kg / float(np.prod(p.chassis_size_m))
+        self.chassis = mbs.CreateRigidBody(inertia=InertiaCuboid(chassis_density, list(p.chassis_size_m)),
+                                           referencePosition=list(centre), initialVelocity=v0, gravity=gravity,
+                                           nodeType=_NODE_TYPE)
+        self.chassis_node = mbs.GetObject(self.chassis)["nodeNumber"]
+        if p.fixed_chassis:
+            mbs.CreateGenericJoint(itemNumbers=[mbs.CreateGround(), self.chassis], position=list(centre),
+                                   constrainedAxes=[1, 1, 1, 1, 1, 1], useGlobalFrame=True)
+        self.wheel_nodes, self.force_loads, self.torque_loads, self.drives = [], [], [], []
+        for w in p.wheels:
+            mount = centre + np.array(w.mount_position_m)
+            volume = math.pi * w.radius_m ** 2 * w.width_m
+            body = mbs.CreateRigidBody(
+                inertia=InertiaCylinder(w.mass_kg / volume, w.width_m, w.radius_m, axis=1),
+                referencePosition=list(mount), initialVelocity=v0,
+                initialAngularVelocity=[0.0, p.initial_speed_m_per_s / w.radius_m, 0.0], gravity=gravity,
+                nodeType=_NODE_TYPE)
+            mbs.CreateRevoluteJoint(itemNumbers=[self.chassis, body], position=list(mount), axis=[0, 1, 0],
+                                    useGlobalFrame=True)
+            centre_marker = mbs.AddMarker(MarkerBodyRigid(bodyNumber=body, localPosition=[0.0, 0.0, 0.0]))
+            self.force_loads.append(mbs.AddLoad(LoadForceVector(markerNumber=centre_marker, loadVector=[0, 0, 0])))
+            self.torque_loads.append(mbs.AddLoad(LoadTorqueVector(markerNumber=centre_marker, loadVector=[0, 0, 0])))
+            on_chassis = mbs.AddMarker(MarkerBodyRigid(
+                bodyNumber=self.chassis, localHT=exu.HT(rotation=_AXLE_Z_TO_Y, translation=list(w.mount_position_m))))
+            on_wheel = mbs.AddMarker(MarkerBodyRigid(bodyNumber=body, localHT=exu.HT(rotation=_AXLE_Z_TO_Y,
+                                                                                     translation=[0, 0, 0])))
+            connector = mbs.AddObject(ObjectConnectorTorsionalSpringDamper(
+                markerNumbers=[on_chassis, on_wheel], velocityOffset=w.drive.angular_velocity_rad_per_s))
+            self.drives.append(_Drive(mbs, connector, w.drive))
+            self.wheel_nodes.append(mbs.GetObject(body)["nodeNumber"])
+        mbs.Assemble()
+        self._wheel_indices = np.array([mbs.GetNodeODE2Index(n) for n in self.wheel_nodes], dtype=np.int64)
+        self._q_ref = np.asarray(mbs.systemData.GetODE2Coordinates(configuration=exu.ConfigurationType.Reference))
+
+    # -- coupling --------------------------------------------------------------------------------
+    def wheel_states(self, t_s: float) -> list[WheelState]:
+        data = self.mbs.systemData
+        positions, rotations, velocities, omegas = rotation_vector_states(
+            data.GetODE2Coordinates(), data.GetODE2Coordinates_t(), self._q_ref, self._wheel_indices)
+        return [WheelState(wid, t_s, positions[k], rotations[k], velocities[k], omegas[k])
+                for k, wid in enumerate(self.wheel_ids)]
+
+    def apply_wrenches(self, wrenches) -> None:
+        set_load = self.mbs.SetLoadParameter
+        for force_load, torque_load, wrench in zip(self.force_loads, self.torque_loads, wrenches):
+            set_load(force_load, "loadVector", wrench.force_N)
+            set_load(torque_load, "loadVector", wrench.torque_Nm)
+
+    def observe(self) -> dict[str, float]:
+        """Chassis state and drive torques for the recorder (SI units in the names)."""
+        get = self.mbs.GetNodeOutput
+        pos = get(self.chassis_node, _OUT.Position)
+        vel = get(self.chassis_node, _OUT.Velocity)
+        row = {"chassis.x_m": pos[0], "chassis.y_m": pos[1], "chassis.z_m": pos[2],
+               "chassis.vx_m_per_s": vel[0], "chassis.vy_m_per_s": vel[1], "chassis.vz_m_per_s": vel[2],
+               "chassis.speed_m_per_s": float(np.linalg.norm(vel))}
+        for wid, drive in zip(self.wheel_ids, self.drives):
+            row[f"{wid}.drive_torque_Nm"] = drive.torque_on_wheel()
+        return row

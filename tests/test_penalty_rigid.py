@@ -2,30 +2,28 @@
 import numpy as np
 import pytest
 
-import exudyn as exu
-
 from conftest import flat_rover
 
-OUT = exu.OutputVariableType
-
-
 class MechanicalEnergy:
-    """Kinetic + gravitational energy of chassis and wheels, plus the contact springs' energy."""
+    """Kinetic + gravitational energy of chassis (translation) and wheels, plus the contact springs.
+
+    Reads the world-frame wheel states and the master's chassis observation, so it works for the 3D
+    and the planar master; the drop is symmetric, so the chassis does not pitch.
+    """
 
     def __init__(self, stiffness_N_per_m=0.0):
         self.stiffness = stiffness_N_per_m
         self.rows = []  # (t, energy, front wheel vz)
 
     def on_step(self, n, t_s, states, results, master):
-        mbs, g = master.mbs, master.params.gravity_m_per_s2
-        energy = 0.0
-        bodies = [(master.chassis_node, master.params.chassis_mass_kg)]
-        bodies += [(node, w.mass_kg) for node, w in zip(master.wheel_nodes, master.params.wheels)]
-        for node, mass in bodies:
-            v = np.asarray(mbs.GetNodeOutput(node, OUT.Velocity))
-            energy += 0.5 * mass * v.dot(v) + mass * g * mbs.GetNodeOutput(node, OUT.Position)[2]
-        for node, w in zip(master.wheel_nodes, master.params.wheels):
-            spin = mbs.GetNodeOutput(node, OUT.AngularVelocity)[1]
+        p, g = master.params, master.params.gravity_m_per_s2
+        chassis = master.observe()
+        v = np.array([chassis["chassis.vx_m_per_s"], chassis["chassis.vy_m_per_s"], chassis["chassis.vz_m_per_s"]])
+        energy = p.chassis_mass_kg * (0.5 * v.dot(v) + g * chassis["chassis.z_m"])
+        for state, w in zip(states, p.wheels):
+            v = state.velocity_m_per_s
+            spin = state.angular_velocity_rad_per_s[1]
+            energy += w.mass_kg * (0.5 * v.dot(v) + g * state.position_m[2])
             energy += 0.5 * (0.5 * w.mass_kg * w.radius_m ** 2) * spin ** 2
         for result in results or ():
             energy += 0.5 * self.stiffness * result.diagnostics["sinkage_m"] ** 2

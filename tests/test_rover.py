@@ -81,20 +81,33 @@ def test_wheel_states_from_coordinates_match_exudyn_outputs():
     from cosim.orchestrator import FixedStepOrchestrator
     from cosim.scenario import build_master, build_slaves, build_terrain
 
-    data = example()
-    data["simulation"]["end_time_s"] = 3.0
-    scenario = parse_scenario(data, SLAVE_TYPES, EXAMPLES)
-    terrain = build_terrain(scenario.terrain)
-    master = build_master(scenario, terrain)
-    FixedStepOrchestrator(master, build_slaves(scenario), terrain, 1e-3, 3000).run()
     out = exu.OutputVariableType
-    for state, node in zip(master.wheel_states(3.0), master.wheel_nodes):
+    for planar in (False, True):
+        data = example()
+        data["simulation"]["end_time_s"] = 3.0
+        data["rover"]["planar"] = planar
+        scenario = parse_scenario(data, SLAVE_TYPES, EXAMPLES)
+        terrain = build_terrain(scenario.terrain)
+        master = build_master(scenario, terrain)
+        FixedStepOrchestrator(master, build_slaves(scenario), terrain, 1e-3, 3000).run()
         get = master.mbs.GetNodeOutput
-        np.testing.assert_allclose(state.position_m, get(node, out.Position), atol=1e-14)
-        np.testing.assert_allclose(state.rotation, np.reshape(get(node, out.RotationMatrix), (3, 3)), atol=1e-12)
-        np.testing.assert_allclose(state.velocity_m_per_s, get(node, out.Velocity), atol=1e-14)
-        np.testing.assert_allclose(state.angular_velocity_rad_per_s, get(node, out.AngularVelocity), atol=1e-12)
-    assert abs(master.wheel_states(3.0)[0].angular_velocity_rad_per_s[1]) > 0.5  # it was spinning
+        for state, node in zip(master.wheel_states(3.0), master.wheel_nodes):
+            if planar:  # Exudyn's plane: (x, z) of the world, angle phi about -y
+                x, z, _ = get(node, out.Position)
+                vx, vz, _ = get(node, out.Velocity)
+                phi = get(node, out.Rotation)[2]
+                np.testing.assert_allclose(state.position_m, [x, master.y_plane, z], atol=1e-14)
+                np.testing.assert_allclose(state.velocity_m_per_s, [vx, 0.0, vz], atol=1e-14)
+                np.testing.assert_allclose(state.angular_velocity_rad_per_s, [0.0, -get(node, out.AngularVelocity)[2], 0.0],
+                                           atol=1e-12)
+                np.testing.assert_allclose(state.rotation[:, 0], [np.cos(phi), 0.0, np.sin(phi)], atol=1e-12)
+            else:
+                np.testing.assert_allclose(state.position_m, get(node, out.Position), atol=1e-14)
+                np.testing.assert_allclose(state.rotation, np.reshape(get(node, out.RotationMatrix), (3, 3)), atol=1e-12)
+                np.testing.assert_allclose(state.velocity_m_per_s, get(node, out.Velocity), atol=1e-14)
+                np.testing.assert_allclose(state.angular_velocity_rad_per_s, get(node, out.AngularVelocity), atol=1e-12)
+            np.testing.assert_allclose(state.rotation @ state.rotation.T, np.eye(3), atol=1e-12)
+        assert master.wheel_states(3.0)[0].angular_velocity_rad_per_s[1] > 0.5  # it was spinning forward
 
 
 @pytest.mark.parametrize("preset, g", [("earth", 9.81), ("moon", 1.62), ("mars", 3.71)])
@@ -158,3 +171,20 @@ def test_master_substeps_refine_the_same_solution(run_in):
     late = slice(len(one) // 2, None)
     np.testing.assert_allclose(four["chassis.vx_m_per_s"].iloc[late], one["chassis.vx_m_per_s"].iloc[late], rtol=0.01)
     np.testing.assert_allclose(four["rear.sinkage_m"].iloc[late], one["rear.sinkage_m"].iloc[late], rtol=0.01)
+
+
+def test_planar_master_matches_the_3d_master(run_in):
+    """The 2D (x-z) rover and the 3D rover agree on the single track while it is still upright.
+
+    In 3D the two-wheel track is a bicycle that falls over eventually, but it starts exactly upright
+    and stays so for seconds; the planar model must reproduce that motion (frames, signs, drives).
+    """
+    data = flat_rover({"type": "bekker"}, end_time_s=2.0)
+    planar, _ = run_in(data, "planar")
+    data["rover"]["planar"] = False
+    spatial, _ = run_in(data, "3d")
+    assert abs(spatial["chassis.y_m"]).max() < 1e-7  # still upright (the lean grows from 1e-24 m)
+    for column in ("chassis.x_m", "chassis.z_m", "front.force_z_N", "rear.force_x_N", "rear.torque_y_Nm",
+                   "front.spin_rad_per_s", "rear.drive_torque_Nm", "front.sinkage_m"):
+        scale = spatial[column].abs().max()
+        np.testing.assert_allclose(planar[column], spatial[column], rtol=0, atol=1e-4 * scale, err_msg=column)

@@ -1,0 +1,153 @@
+"""The planar rover: the same chassis and wheels as master.rover, as Exudyn 2D rigid bodies in x-z.
+
+Used when ``rover.planar`` is set (single-track models such as the seed paper's two-wheel track, which
+stands for one side of a symmetric rover). The motion is the 3D model's held in the x-z plane, with
+half the coordinates and no plane constraint: measured 15 us per solver step with the contact callback
+against 28 us for the 3D model with a planar joint (benchmarks/bench_tiers.py).
+
+Exudyn's 2D plane is its x-y plane with rotations about its z axis; here Exudyn x = world x, Exudyn
+y = world z, so Exudyn z = -world y. A wheel angle phi (Exudyn) is a rotation by -phi about world y;
+forward rolling (world omega_y > 0) is phi' < 0. Lateral forces and roll/yaw torques from the contacts
+are carried by the plane (they are dropped), as a planar joint would carry them.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+import exudyn as exu
+from exudyn.utilities import (LoadForceVector, LoadTorqueVector, MarkerBodyPosition, MarkerBodyRigid,
+                              MarkerNodeCoordinate, MarkerNodePosition, NodePointGround, NodeRigidBody2D,
+                              ObjectConnectorCoordinateSpringDamperExt, CoordinateConstraint,
+                              ObjectJointRevolute2D, ObjectRigidBody2D)
+
+from cosim._jit import njit
+from cosim.contract import WheelState
+
+from .rover import ExudynMaster, _Drive
+
+_OUT = exu.OutputVariableType
+
+
+@njit
+def planar_states(q, q_t, q_ref, first_indices, y_plane):
+    """World pose and twist of 2D nodes (x, z, phi) held in the plane y = y_plane."""
+    count = first_indices.size
+    positions = np.empty((count, 3))
+    rotations = np.zeros((count, 3, 3))
+    velocities = np.zeros((count, 3))
+    omegas = np.zeros((count, 3))
+    for k in range(count):
+        i = first_indices[k]
+        positions[k, 0] = q_ref[i] + q[i]
+        positions[k, 1] = y_plane
+        positions[k, 2] = q_ref[i + 1] + q[i + 1]
+        phi = q_ref[i + 2] + q[i + 2]
+        c, s = math.cos(phi), math.sin(phi)
+        rotations[k, 0, 0], rotations[k, 0, 2] = c, -s
+        rotations[k, 1, 1] = 1.0
+        rotations[k, 2, 0], rotations[k, 2, 2] = s, c
+        velocities[k, 0], velocities[k, 2] = q_t[i], q_t[i + 1]
+        omegas[k, 1] = -q_t[i + 2]
+    return positions, rotations, velocities, omegas
+
+
+class _PlanarDrive(_Drive):
+    """A servo on the relative rotation coordinate of chassis and wheel; constant torques as loads."""
+
+    def __init__(self, mbs, connector, params, wheel_marker, chassis_marker):
+        self.torque_loads = (mbs.AddLoad(LoadTorqueVector(markerNumber=wheel_marker, loadVector=[0, 0, 0])),
+                             mbs.AddLoad(LoadTorqueVector(markerNumber=chassis_marker, loadVector=[0, 0, 0])))
+        self.constant_torque = 0.0
+        super().__init__(mbs, connector, params)
+
+    def _set(self, gain, constant_torque_on_wheel):
+        self.mbs.SetObjectParameter(self.connector, "damping", gain)
+        self.constant_torque = constant_torque_on_wheel
+        # world torque about +y on the wheel is -z in Exudyn's plane; the reaction acts on the chassis
+        self.mbs.SetLoadParameter(self.torque_loads[0], "loadVector", [0.0, 0.0, -constant_torque_on_wheel])
+        self.mbs.SetLoadParameter(self.torque_loads[1], "loadVector", [0.0, 0.0, constant_torque_on_wheel])
+
+    def relative_spin(self) -> float:
+        # connector velocity: phi'_wheel - phi'_chassis (Exudyn); world spin is its negative
+        return -float(self.mbs.GetObjectOutput(self.connector, _OUT.Velocity))
+
+    def torque_on_wheel(self) -> float:
+        # the connector force f acts on the wheel's angle as -f (Exudyn z), i.e. +f about world y
+        return float(self.mbs.GetObjectOutput(self.connector, _OUT.Force)) + self.constant_torque
+
+
+class PlanarExudynRover(ExudynMaster):
+    """The x-z plane master; same interface as master.rover.ExudynRover."""
+
+    def _body(self, mass, inertia, x, z, vx, spin):
+        mbs, g = self.mbs, self.params.gravity_m_per_s2
+        node = mbs.AddNode(NodeRigidBody2D(referenceCoordinates=[x, z, 0.0], initialVelocities=[vx, 0.0, -spin]))
+        body = mbs.AddObject(ObjectRigidBody2D(nodeNumber=node, mass=mass, inertia=inertia))
+        weight = mbs.AddMarker(MarkerNodePosition(nodeNumber=node))
+        mbs.AddLoad(LoadForceVector(markerNumber=weight, loadVector=[0.0, -mass * g, 0.0]))
+        return node, body
+
+    def _build(self, ground_surface):
+        p, mbs = self.params, self.mbs
+        centre = self._start_centre(ground_surface)
+        self.y_plane = float(centre[1])
+        size_x, _, size_z = p.chassis_size_m
+        v0 = p.initial_speed_m_per_s
+        self.chassis_node, chassis = self._body(p.chassis_mass_kg, p.chassis_mass_kg * (size_x ** 2 + size_z ** 2) / 12,
+                                                centre[0], centre[2], v0, 0.0)
+        if p.fixed_chassis:
+            ground = mbs.AddNode(NodePointGround(referenceCoordinates=[0.0, 0.0, 0.0]))
+            for k in range(3):
+                mbs.AddObject(CoordinateConstraint(markerNumbers=[
+                    mbs.AddMarker(MarkerNodeCoordinate(nodeNumber=ground, coordinate=0)),
+                    mbs.AddMarker(MarkerNodeCoordinate(nodeNumber=self.chassis_node, coordinate=k))],
+                    offset=0.0))
+        chassis_marker = mbs.AddMarker(MarkerBodyRigid(bodyNumber=chassis, localPosition=[0.0, 0.0, 0.0]))
+        self.wheel_nodes, self.force_loads, self.torque_loads, self.drives = [], [], [], []
+        for w in p.wheels:
+            mx, _, mz = w.mount_position_m
+            node, body = self._body(w.mass_kg, 0.5 * w.mass_kg * w.radius_m ** 2, centre[0] + mx, centre[2] + mz, v0,
+                                    v0 / w.radius_m)
+            mbs.AddObject(ObjectJointRevolute2D(markerNumbers=[
+                mbs.AddMarker(MarkerBodyPosition(bodyNumber=chassis, localPosition=[mx, mz, 0.0])),
+                mbs.AddMarker(MarkerBodyPosition(bodyNumber=body, localPosition=[0.0, 0.0, 0.0]))]))
+            wheel_marker = mbs.AddMarker(MarkerBodyRigid(bodyNumber=body, localPosition=[0.0, 0.0, 0.0]))
+            self.force_loads.append(mbs.AddLoad(LoadForceVector(markerNumber=wheel_marker, loadVector=[0, 0, 0])))
+            self.torque_loads.append(mbs.AddLoad(LoadTorqueVector(markerNumber=wheel_marker, loadVector=[0, 0, 0])))
+            connector = mbs.AddObject(ObjectConnectorCoordinateSpringDamperExt(
+                markerNumbers=[mbs.AddMarker(MarkerNodeCoordinate(nodeNumber=self.chassis_node, coordinate=2)),
+                               mbs.AddMarker(MarkerNodeCoordinate(nodeNumber=node, coordinate=2))],
+                velocityOffset=-w.drive.angular_velocity_rad_per_s))
+            self.drives.append(_PlanarDrive(mbs, connector, w.drive, wheel_marker, chassis_marker))
+            self.wheel_nodes.append(node)
+        mbs.Assemble()
+        self._wheel_indices = np.array([mbs.GetNodeODE2Index(n) for n in self.wheel_nodes], dtype=np.int64)
+        self._chassis_index = np.array([mbs.GetNodeODE2Index(self.chassis_node)], dtype=np.int64)
+        self._q_ref = np.asarray(mbs.systemData.GetODE2Coordinates(configuration=exu.ConfigurationType.Reference))
+
+    def wheel_states(self, t_s: float) -> list[WheelState]:
+        data = self.mbs.systemData
+        positions, rotations, velocities, omegas = planar_states(
+            data.GetODE2Coordinates(), data.GetODE2Coordinates_t(), self._q_ref, self._wheel_indices, self.y_plane)
+        return [WheelState(wid, t_s, positions[k], rotations[k], velocities[k], omegas[k])
+                for k, wid in enumerate(self.wheel_ids)]
+
+    def apply_wrenches(self, wrenches) -> None:
+        set_load = self.mbs.SetLoadParameter
+        for force_load, torque_load, wrench in zip(self.force_loads, self.torque_loads, wrenches):
+            f, t = wrench.force_N, wrench.torque_Nm
+            set_load(force_load, "loadVector", [f[0], f[2], 0.0])
+            set_load(torque_load, "loadVector", [0.0, 0.0, -t[1]])
+
+    def observe(self) -> dict[str, float]:
+        data = self.mbs.systemData
+        pos, _, vel, _ = planar_states(data.GetODE2Coordinates(), data.GetODE2Coordinates_t(), self._q_ref,
+                                       self._chassis_index, self.y_plane)
+        row = {"chassis.x_m": pos[0, 0], "chassis.y_m": pos[0, 1], "chassis.z_m": pos[0, 2],
+               "chassis.vx_m_per_s": vel[0, 0], "chassis.vy_m_per_s": 0.0, "chassis.vz_m_per_s": vel[0, 2],
+               "chassis.speed_m_per_s": float(np.hypot(vel[0, 0], vel[0, 2]))}
+        for wid, drive in zip(self.wheel_ids, self.drives):
+            row[f"{wid}.drive_torque_Nm"] = drive.torque_on_wheel()
+        return row
