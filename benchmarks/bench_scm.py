@@ -7,7 +7,7 @@ Prints:
   * cpu/sim of the paper rover (flat then 20 deg, 10 s simulated, 1 ms step) for SCM-SCM, SCM-Bekker and
     Bekker-Bekker, the ratio SCM-Bekker / SCM-SCM (seed paper: 0.80), and the same ratio for the contact
     models alone (MBS floor subtracted).
-Medians of ``--repeats`` runs (default 3). Usage: python benchmarks/bench_scm.py [--sim-time 10]
+Medians of ``--repeats`` interleaved runs (default 5). Usage: python benchmarks/bench_scm.py [--sim-time 10]
 """
 from __future__ import annotations
 
@@ -74,13 +74,15 @@ def rover_cpu_per_sim(base, front, rear, sim_time_s, out, held=False):
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sim-time", type=float, default=10.0)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args(argv)
     median = statistics.median
 
     scm_wheel_step_us(4.0, 10)  # compile
-    small = [scm_wheel_step_us(4.0) for _ in range(args.repeats)]
-    large = [scm_wheel_step_us(40.0) for _ in range(args.repeats)]
+    small, large = [], []
+    for _ in range(args.repeats):  # interleaved against machine noise
+        small.append(scm_wheel_step_us(4.0))
+        large.append(scm_wheel_step_us(40.0))
     print(f"one SCM wheel, 10 mm grid: {median(s[0] for s in small):.1f} us per step on a 4 m x 0.4 m terrain, "
           f"{median(s[0] for s in large):.1f} us on 40 m x 0.4 m (ratio {median(s[0] for s in large) / median(s[0] for s in small):.2f}; goal <= 0.3 ms, cost independent of the terrain)")
     nodes_small, nodes_large = 401 * 41, 4001 * 41

@@ -4,7 +4,7 @@ Prints, for a 1 ms communication step on one core:
   * MBS floor: every contact returns a zero wrench and the chassis is held (what the orchestrator and
     Exudyn cost on their own),
   * penalty on both wheels, Bekker on both wheels (the default scenario's rover and terrain).
-Each configuration is run ``--repeats`` times (default 3) and the median is reported; numba kernels
+Each configuration is run ``--repeats`` times (default 5, interleaved) and the median is reported; numba kernels
 are compiled in a warm-up run first. Usage: python benchmarks/bench_tiers.py [--sim-time 10]
 """
 from __future__ import annotations
@@ -44,7 +44,7 @@ def cpu_per_sim(data: dict, out: Path) -> float:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sim-time", type=float, default=10.0, help="simulated seconds per run")
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args(argv)
     base = yaml.safe_load((ROOT / "examples" / "paper_rover.yaml").read_text())
     cases = {
@@ -56,9 +56,12 @@ def main(argv=None) -> int:
         for name, data in cases.items():  # warm-up: numba compilation / cache load
             cpu_per_sim(configured(data, data["rover"]["wheel_defaults"]["contact"], 0.01,
                                    data["rover"].get("fixed_chassis", False)), Path(tmp) / "warm")
+        runs = {name: [] for name in cases}
+        for i in range(args.repeats):  # interleaved, so that machine noise hits every case alike
+            for name, data in cases.items():
+                runs[name].append(cpu_per_sim(data, Path(tmp) / f"run{i}"))
         results = {}
-        for name, data in cases.items():
-            ratios = [cpu_per_sim(data, Path(tmp) / f"run{i}") for i in range(args.repeats)]
+        for name, ratios in runs.items():
             results[name] = statistics.median(ratios)
             print(f"{name:<38} cpu/sim {results[name]:.4f}   (runs: {', '.join(f'{r:.4f}' for r in ratios)})")
     step_us = {k: v * 1e3 for k, v in results.items()}  # cpu seconds per simulated second at h = 1 ms -> us/step
