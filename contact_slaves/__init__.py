@@ -2,6 +2,8 @@
 
 ``SLAVE_TYPES`` maps the YAML ``contact.type`` names to (slave class, parameter dataclass).
 """
+from cosim.fmu import FmuConfig, FmuSlave
+
 from .bekker import BekkerParameters, BekkerSlave
 from .penalty import PenaltyParameters, PenaltySlave
 from .rigid import RigidParameters, RigidSlave
@@ -14,6 +16,7 @@ SLAVE_TYPES = {
     "bekker": (BekkerSlave, BekkerParameters),
     "scm": (ScmSlave, ScmParameters),
     "none": (ZeroSlave, None),
+    "fmu": (FmuSlave, FmuConfig),  # any FMI 2.0 / 3.0 co-simulation FMU (cosim.fmu)
 }
 
 

@@ -43,7 +43,19 @@ def main(argv=None) -> int:
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     check = commands.add_parser("validate", help="check a scenario without running it")
     check.add_argument("scenario")
+    build = commands.add_parser("build-fmus", help="compile the FMUs in fmus/ with the system C compiler")
+    build.add_argument("--out", default="fmus/build", help="output directory (default: fmus/build)")
     args = parser.parse_args(argv)
+    if args.command == "build-fmus":
+        from .fmu_build import FmuBuildError, build_all
+
+        try:
+            for path in build_all(Path(args.out)):
+                print(path)
+        except FmuBuildError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 3
+        return 0
     try:
         scenario = load_scenario(args.scenario, _slave_types())
         if args.command == "validate":

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -300,12 +301,16 @@ def _read_terrain(s: _Section, base_dir: Path) -> TerrainSpec:
     return TerrainSpec(**spec)
 
 
-def _read_contact(s: _Section, slave_types: dict) -> ContactSpec:
+def _read_contact(s: _Section, slave_types: dict, base_dir: Path) -> ContactSpec:
     kind = s.string("type", choices=sorted(slave_types))
     params_cls = slave_types[kind][1]
     soil = read_soil(s.section("soil")) if s.has("soil") else None
-    params = read_dataclass(s, params_cls) if params_cls is not None else (s.done() or None)
-    return ContactSpec(kind, params, soil)
+    if params_cls is None:
+        s.done()
+        return ContactSpec(kind, None, soil)
+    if hasattr(params_cls, "from_config"):  # structured parameters (FMU variable mappings)
+        return ContactSpec(kind, params_cls.from_config(s, base_dir), soil)
+    return ContactSpec(kind, read_dataclass(s, params_cls), soil)
 
 
 def _read_geometry(s: _Section, base: dict) -> dict:
@@ -337,7 +342,7 @@ def _merge_contact(defaults: dict | None, own: dict | None) -> dict | None:
     return {**defaults, **own}
 
 
-def _read_rover(s: _Section, slave_types: dict):
+def _read_rover(s: _Section, slave_types: dict, base_dir: Path):
     rover = dict(_ROVER_DEFAULTS)
     for key in _ROVER_DEFAULTS:
         if s.has(key):
@@ -353,7 +358,7 @@ def _read_rover(s: _Section, slave_types: dict):
     drive = _read_drive(defaults.section("drive"), _DRIVE_DEFAULTS)
     default_contact = defaults.raw("contact", None)
     if default_contact is not None:  # checked where it is written, not only under each wheel using it
-        _read_contact(_Section(default_contact, defaults.key_path("contact")), slave_types)
+        _read_contact(_Section(default_contact, defaults.key_path("contact")), slave_types, base_dir)
     defaults.done()
     wheels, seen = [], {}
     for w in s.sections("wheels"):
@@ -369,7 +374,7 @@ def _read_rover(s: _Section, slave_types: dict):
         wheels.append(WheelEntry(
             wheel_id=wheel_id, mount_position_m=w.vector("mount_position_m", 3),
             geometry=_read_geometry(w, geometry), drive=_read_drive(w.section("drive"), drive),
-            contact=_read_contact(_Section(contact_data, w.key_path("contact")), slave_types)))
+            contact=_read_contact(_Section(contact_data, w.key_path("contact")), slave_types, base_dir)))
         w.done()
     s.done()
     return rover, tuple(wheels)
@@ -381,7 +386,7 @@ def parse_scenario(data, slave_types: dict, base_dir: Path = Path("."), name: st
     sim = _read_simulation(top.section("simulation"))
     gravity = _read_gravity(top)
     terrain = _read_terrain(top.section("terrain", required=True), base_dir)
-    rover, wheels = _read_rover(top.section("rover", required=True), slave_types)
+    rover, wheels = _read_rover(top.section("rover", required=True), slave_types, base_dir)
     output = top.section("output")
     output_dir = output.string("dir", f"results/{name}")
     snapshot_every = output.number("terrain_snapshot_every_s", 0.0)
@@ -408,6 +413,12 @@ class _UniqueKeySafeLoader(yaml.SafeLoader):
                 raise yaml.constructor.ConstructorError(None, None, f"duplicate key {key!r}", key_node.start_mark)
             seen.add(key)
         return super().construct_mapping(node, deep)
+
+
+# YAML 1.1 (PyYAML) reads 2.0e5 or 1e-3 as strings: it wants a dot and a signed exponent. Read them as
+# numbers, as every engineer writes them.
+_UniqueKeySafeLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float", re.compile(r"^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"), list("-+0123456789"))
 
 
 def load_scenario(path, slave_types: dict) -> Scenario:

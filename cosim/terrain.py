@@ -71,6 +71,79 @@ def bilinear_surface(heights, x_min, y_min, spacing, x, y):
     return h, -dhdx / norm, -dhdy / norm, 1.0 / norm
 
 
+# -- the single-point contact plane ------------------------------------------------------------------
+# The wheel is a cylinder of radius R and width b. Its lower rim is sampled at a fan of angles around
+# the local "down" direction and at three positions across the width; every sample point below the
+# surface is a contact point. As in the seed paper's single-point Bekker model the contact is then
+# reduced to ONE plane: the surface points under the contact points and their normals are averaged
+# (weighted by penetration depth); the sinkage is the depth of the rim's lowest point below that plane.
+# Exact on a plane (flat or ramp); on a rut or a pile left by an SCM wheel it follows the deformed surface.
+RIM_SAMPLE_ANGLES = 15  # over +-75 deg around "down"
+RIM_SAMPLE_HALF_ANGLE_RAD = math.radians(75.0)
+WIDTH_SAMPLE_FRACTIONS = (-0.4, 0.0, 0.4)  # of the width, from the wheel mid-plane
+_ANGLES = [-RIM_SAMPLE_HALF_ANGLE_RAD + 2.0 * RIM_SAMPLE_HALF_ANGLE_RAD * k / (RIM_SAMPLE_ANGLES - 1)
+           for k in range(RIM_SAMPLE_ANGLES)]
+RIM_SAMPLE_COS = tuple(math.cos(a) for a in _ANGLES)  # compile-time constants of the kernel
+RIM_SAMPLE_SIN = tuple(math.sin(a) for a in _ANGLES)
+
+
+@njit
+def _down_in_wheel_plane(ax, ay, az, nx, ny, nz):
+    """Unit vector of -n projected perpendicular to the axle; (0,0,0) if the axle is along n."""
+    dot = nx * ax + ny * ay + nz * az
+    dx, dy, dz = -(nx - dot * ax), -(ny - dot * ay), -(nz - dot * az)
+    norm = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if norm < 1e-9:
+        return 0.0, 0.0, 0.0, 0.0
+    return dx / norm, dy / norm, dz / norm, norm
+
+
+@njit
+def wheel_contact(cx, cy, cz, ax, ay, az, radius, width, heights, x_min, y_min, spacing):
+    """Reduce the wheel-terrain contact to one plane.
+
+    Returns (sinkage_m, nx, ny, nz, px, py, pz, n_points): the depth of the lowest rim point below the
+    contact plane (negative: a gap), the plane's upward unit normal, a point of the plane (the mean
+    surface point under the contact), and the number of rim samples in contact.
+    """
+    h0, nx, ny, nz = bilinear_surface(heights, x_min, y_min, spacing, cx, cy)
+    dx, dy, dz, _ = _down_in_wheel_plane(ax, ay, az, nx, ny, nz)
+    # forward direction in the wheel plane: axle x up
+    fx, fy, fz = ay * (-dz) - az * (-dy), az * (-dx) - ax * (-dz), ax * (-dy) - ay * (-dx)
+    wsum = 0.0
+    sx = sy = sz = 0.0
+    snx = sny = snz = 0.0
+    count = 0
+    for k in range(RIM_SAMPLE_ANGLES):
+        c, s = RIM_SAMPLE_COS[k], RIM_SAMPLE_SIN[k]
+        for w in WIDTH_SAMPLE_FRACTIONS:
+            px = cx + radius * (c * dx + s * fx) + w * width * ax
+            py = cy + radius * (c * dy + s * fy) + w * width * ay
+            pz = cz + radius * (c * dz + s * fz) + w * width * az
+            h, mx, my, mz = bilinear_surface(heights, x_min, y_min, spacing, px, py)
+            depth = h - pz
+            if depth > 0.0:
+                wsum += depth
+                sx += depth * px
+                sy += depth * py
+                sz += depth * h
+                snx += depth * mx
+                sny += depth * my
+                snz += depth * mz
+                count += 1
+    if count > 0:
+        norm = math.sqrt(snx * snx + sny * sny + snz * snz)
+        nx, ny, nz = snx / norm, sny / norm, snz / norm
+        px, py, pz = sx / wsum, sy / wsum, sz / wsum
+    else:
+        px, py, pz = cx, cy, h0
+    _, _, _, perp = _down_in_wheel_plane(ax, ay, az, nx, ny, nz)
+    height_of_centre = (cx - px) * nx + (cy - py) * ny + (cz - pz) * nz
+    sinkage = radius * perp - height_of_centre
+    return sinkage, nx, ny, nz, px, py, pz, count
+
+
+
 class HeightField:
     """A regular height-field grid with bilinear queries and a staged write path."""
 
