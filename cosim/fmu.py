@@ -40,14 +40,14 @@ from .terrain import wheel_contact
 
 LOG = logging.getLogger("cosim.fmu")
 
-# expected unit (and accepted spellings) per contract quantity
-_UNITS = {"position": {"m"}, "rotation": {"1", ""}, "velocity": {"m/s"}, "angular_velocity": {"rad/s", "1/s"},
-          "terrain_point": {"m"}, "terrain_normal": {"1", ""}, "terrain_height": {"m"},
-          "force": {"N"}, "torque": {"N.m", "N*m", "Nm", "N·m"}}
+# expected unit per contract quantity (the first spelling is the one error messages name)
+_UNITS = {"position": ("m",), "rotation": ("1", ""), "velocity": ("m/s",), "angular_velocity": ("rad/s", "1/s"),
+          "terrain_point": ("m",), "terrain_normal": ("1", ""), "terrain_height": ("m",),
+          "force": ("N",), "torque": ("N.m", "N*m", "Nm", "N·m")}
 _SIZES = {"position": 3, "rotation": 9, "velocity": 3, "angular_velocity": 3, "terrain_point": 3,
           "terrain_normal": 3, "terrain_height": 1, "force": 3, "torque": 3}
-_SOIL_UNITS = {"k_c_N_per_m_n1": None, "k_phi_N_per_m_n2": None, "n": {"1", ""}, "cohesion_Pa": {"Pa", "N/m2"},
-               "friction_angle_deg": {"deg"}, "shear_modulus_K_m": {"m"}, "density_kg_per_m3": {"kg/m3"}}
+_SOIL_UNITS = {"k_c_N_per_m_n1": None, "k_phi_N_per_m_n2": None, "n": ("1", ""), "cohesion_Pa": ("Pa", "N/m2"),
+               "friction_angle_deg": ("deg",), "shear_modulus_K_m": ("m",), "density_kg_per_m3": ("kg/m3",)}
 _FRAME_CHOICES = {"position": ("world",), "velocity": ("world", "wheel"), "angular_velocity": ("world", "wheel"),
                   "force": ("world", "wheel"), "torque": ("world", "wheel")}
 
@@ -222,7 +222,7 @@ def _check_variables(fmu_name, variables, mapping, where, causality, units=None)
         unit = variable.unit if variable.unit is not None else getattr(declared, "unit", None)
         if unit is not None and expected_units is not None and unit not in expected_units:
             raise ConfigError(here, f"{name!r} of {fmu_name} has unit {unit!r}; the contract's "
-                                    f"{mapping.quantity} is in {sorted(expected_units)[0]!r}")
+                                    f"{mapping.quantity} is in {expected_units[0]!r}")
 
 
 # -- the slave -------------------------------------------------------------------------------------

@@ -1,0 +1,196 @@
+"""FMU contact slaves: built from fmus/ here, run against the native slaves, and every failure mode."""
+from __future__ import annotations
+
+import copy
+import logging
+import math
+import shutil
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from contact_slaves import SLAVE_TYPES
+from cosim.config import parse_scenario
+from cosim.errors import ConfigError, SimulationError
+from cosim.fmu_build import build_all
+
+from conftest import EXAMPLES, run
+
+FMU_EXAMPLE = EXAMPLES / "fmu" / "penalty_fmu.yaml"
+
+
+@pytest.fixture(scope="session")
+def fmus(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fmus")
+    return {path.stem: path for path in build_all(out)}
+
+
+def fmu_scenario(fmu_path, end_time_s=2.0, **changes) -> dict:
+    data = yaml.safe_load(FMU_EXAMPLE.read_text().replace("2.0e5", "2.0e+5"))
+    data["simulation"]["end_time_s"] = end_time_s
+    contact = data["rover"]["wheel_defaults"]["contact"]
+    contact["path"] = str(fmu_path)
+    for key, value in changes.items():
+        contact[key] = value
+    return data
+
+
+class WheelLoads:
+    """Exact (not CSV-rounded) wrenches of every step."""
+
+    def __init__(self):
+        self.rows = []
+
+    def on_step(self, n, t_s, states, results, master):
+        if results:
+            self.rows.append(np.concatenate([r.wrench.to_array() for r in results]))
+
+    def close(self, error):
+        pass
+
+
+def test_penalty_fmu_reproduces_the_native_slave(fmus, tmp_path):
+    data = fmu_scenario(fmus["penalty_contact"])
+    native = copy.deepcopy(data)
+    native["rover"]["wheel_defaults"]["contact"] = {"type": "penalty"}  # same defaults as the FMU's parameters
+    a, b = WheelLoads(), WheelLoads()
+    run(data, tmp_path / "fmu", [a])
+    run(native, tmp_path / "native", [b])
+    fmu_wrenches, native_wrenches = np.array(a.rows), np.array(b.rows)
+    loads = [2, 8]  # force_z of front and rear
+    assert native_wrenches[-1, loads].min() > 10.0  # really loaded
+    np.testing.assert_allclose(fmu_wrenches[:, loads], native_wrenches[:, loads], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(fmu_wrenches, native_wrenches, rtol=1e-7, atol=1e-8)
+
+
+def parse(data):
+    return parse_scenario(data, SLAVE_TYPES, EXAMPLES / "fmu")
+
+
+def expect_config_error(data, path_fragment, *fragments):
+    with pytest.raises(ConfigError) as info:
+        parse(data)
+    message = str(info.value)
+    assert "\n" not in message and path_fragment in message, message
+    for fragment in fragments:
+        assert fragment in message, message
+    return message
+
+
+def test_missing_file_and_not_a_zip(fmus, tmp_path):
+    expect_config_error(fmu_scenario(tmp_path / "nowhere.fmu"), "rover.wheel_defaults.contact.path", "not found")
+    fake = tmp_path / "fake.fmu"
+    fake.write_text("not a zip")
+    expect_config_error(fmu_scenario(fake), "contact.path", "fake.fmu is not an FMU")
+
+
+def rewrite_fmu(source: Path, target: Path, rename=None, description=None):
+    with zipfile.ZipFile(source) as src, zipfile.ZipFile(target, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item.filename)
+            name = rename(item.filename) if rename else item.filename
+            if item.filename == "modelDescription.xml" and description:
+                data = description(data.decode()).encode()
+            dst.writestr(name, data)
+    return target
+
+
+def test_no_binary_for_this_platform(fmus, tmp_path):
+    other = rewrite_fmu(fmus["penalty_contact"], tmp_path / "win.fmu",
+                        rename=lambda n: n.replace("binaries/linux64/", "binaries/win64/").replace(".so", ".dll"))
+    expect_config_error(fmu_scenario(other), "contact.path", "no binary for this platform", "win64")
+
+
+def test_model_exchange_only_fmu_is_rejected(fmus, tmp_path):
+    me_only = rewrite_fmu(fmus["penalty_contact"], tmp_path / "me.fmu", description=lambda xml: xml.replace(
+        '<CoSimulation modelIdentifier="penalty_contact"', '<ModelExchange modelIdentifier="penalty_contact"'))
+    expect_config_error(fmu_scenario(me_only), "contact.path", "Model Exchange only", "co-simulation")
+
+
+def test_mapped_variable_that_does_not_exist(fmus):
+    data = fmu_scenario(fmus["penalty_contact"])
+    data["rover"]["wheel_defaults"]["contact"]["inputs"]["position"][1] = "frame_a.r0[2]"
+    expect_config_error(data, "rover.wheel_defaults.contact.inputs.position[1]", "no variable 'frame_a.r0[2]'")
+
+
+def test_mapped_variable_with_the_wrong_causality(fmus):
+    data = fmu_scenario(fmus["penalty_contact"])
+    data["rover"]["wheel_defaults"]["contact"]["inputs"]["velocity"] = ["v_0[1]", "v_0[2]", "sinkage"]
+    expect_config_error(data, "inputs.velocity[2]", "'sinkage'", "causality 'output'", "expected 'input'")
+    data = fmu_scenario(fmus["penalty_contact"])
+    data["rover"]["wheel_defaults"]["contact"]["parameters"]["wheel_load"] = 1.0
+    expect_config_error(data, "parameters.wheel_load", "cannot be set")
+
+
+def test_declared_units_are_checked(fmus):
+    data = fmu_scenario(fmus["penalty_contact"])
+    data["rover"]["wheel_defaults"]["contact"]["outputs"]["torque"]["variables"] = [
+        "frame_a.f[1]", "frame_a.f[2]", "frame_a.f[3]"]
+    expect_config_error(data, "outputs.torque[0]", "unit 'N'", "'N.m'")
+
+
+def test_fmu_error_status_is_reported_with_call_and_time(fmus, tmp_path, caplog):
+    """radius NaN: the FMU's step fails (fmi2Error); the message names FMU, call and time; results kept."""
+    data = fmu_scenario(fmus["penalty_contact"])
+    data["rover"]["wheels"][1]["contact"] = copy.deepcopy(data["rover"]["wheel_defaults"]["contact"])
+    data["rover"]["wheels"][1]["contact"]["parameters"]["radius"] = math.nan
+    with caplog.at_level(logging.INFO, logger="cosim.fmu"):
+        with pytest.raises(SimulationError) as info:
+            run(data, tmp_path)
+    message = str(info.value)
+    assert "penalty_contact.fmu" in message and "fmi2DoStep failed" in message and "t=0 s" in message
+    assert "'rear'" in message
+    assert any("non-finite contact force" in r.getMessage() for r in caplog.records)  # the FMU's own log
+    summary = yaml.safe_load((tmp_path / "summary.json").read_text())
+    assert summary["status"] == "failed" and "fmi2DoStep" in summary["error"]
+
+
+def test_nan_outputs_are_an_error_and_the_instance_is_freed(fmus, tmp_path, monkeypatch):
+    """rim_mass NaN: the FMU returns OK but NaN friction once loaded, which is caught."""
+    from cosim import fmu as fmu_module
+
+    freed = []
+    original = fmu_module.FmuSlave._release
+    monkeypatch.setattr(fmu_module.FmuSlave, "_release", lambda self: (freed.append(self.fmu is not None),
+                                                                       original(self)))
+    data = fmu_scenario(fmus["penalty_contact"])
+    data["rover"]["wheel_defaults"]["contact"]["parameters"]["rim_mass"] = math.nan
+    with pytest.raises(SimulationError, match=r"output 'frame_a\.f\[1\]' is not finite after fmi2DoStep at t=") as info:
+        run(data, tmp_path)
+    assert "wheel 'front'" in str(info.value) or "wheel 'rear'" in str(info.value)
+    assert freed == [True, True]  # both instances freed on the error path
+    assert (tmp_path / "timeseries.csv").exists()
+
+
+def test_cli_validate_reports_fmu_problems_as_bad_input(fmus, tmp_path):
+    import subprocess
+    import sys
+
+    data = fmu_scenario(fmus["penalty_contact"])
+    data["rover"]["wheel_defaults"]["contact"]["inputs"]["position"][0] = "nope"
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(data))
+    proc = subprocess.run([sys.executable, "-m", "cosim.cli", "validate", str(path)], capture_output=True, text=True)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert "inputs.position[0]: FMU penalty_contact.fmu has no variable 'nope'" in proc.stderr
+
+
+def test_fmus_are_built_from_the_sources(fmus):
+    for path in fmus.values():
+        with zipfile.ZipFile(path) as archive:
+            names = archive.namelist()
+        assert "modelDescription.xml" in names
+        assert any(n.startswith("binaries/") and n.endswith(".so") for n in names)
+        assert any(n.startswith("sources/") for n in names)
+
+
+def test_build_needs_a_compiler(tmp_path, monkeypatch):
+    from cosim.fmu_build import FmuBuildError, build_fmu, source_folders
+
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+    with pytest.raises((FmuBuildError, OSError)):
+        build_fmu(source_folders()[0], tmp_path)
+    shutil.rmtree(tmp_path, ignore_errors=True)
