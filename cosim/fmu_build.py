@@ -9,6 +9,7 @@ committed; tests and users build them (``cosim build-fmus``).
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import tempfile
@@ -52,8 +53,13 @@ def build_fmu(source: Path, out_dir: Path, compiler: str | None = None) -> Path:
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
         library = Path(tmp) / f"{identifier}{sharedLibraryExtension}"
-        command = [compiler, "-shared", "-fPIC", "-O2", "-std=c99", f"-I{fmi_headers()}",
-                   str(source / "sources" / f"{identifier}.c"), "-o", str(library), "-lm"]
+        sources = [source / "sources" / f"{identifier}.c"]
+        if not description.fmiVersion.startswith("2"):
+            stubs = Path(tmp) / "fmi3_stubs.c"
+            stubs.write_text(fmi3_stubs(sources[0].read_text() + (source.parent / "common" / "fmi3_frame.c").read_text()))
+            sources.append(stubs)
+        command = [compiler, "-shared", "-fPIC", "-O2", "-std=c99", f"-I{fmi_headers()}", *map(str, sources),
+                   "-o", str(library), "-lm"]
         result = subprocess.run(command, capture_output=True, text=True)
         if result.returncode != 0:
             raise FmuBuildError(f"building {identifier}: {' '.join(command)} failed:\n{result.stderr}")
@@ -63,8 +69,31 @@ def build_fmu(source: Path, out_dir: Path, compiler: str | None = None) -> Path:
             fmu.write(library, f"binaries/{binary_dir}/{library.name}")
             for path in inputs[1:]:
                 fmu.write(path, f"sources/{path.relative_to(source.parent)}")
+            for path in sources[1:]:
+                fmu.write(path, f"sources/{path.name}")
         partial.replace(target)
     return target
+
+
+_TYPEDEF = re.compile(r"typedef\s+([\w\s\*]+?)\s*\b(fmi3\w+)TYPE\s*\((.*?)\);", re.S)
+
+
+def fmi3_stubs(implemented_source: str) -> str:
+    """C definitions, returning an error, of every FMI 3.0 function the source does not define.
+
+    fmpy binds all FMI 3.0 functions when it loads an FMU; a contact FMU needs a dozen. The rest are
+    generated from fmi3FunctionTypes.h (fmpy's copy of the standard header) instead of written by hand.
+    """
+    header = (fmi_headers() / "fmi3FunctionTypes.h").read_text()
+    lines = ['#include "fmi3Functions.h"', "#include <stddef.h>", ""]
+    for result, name, arguments in _TYPEDEF.findall(header):
+        if re.search(rf"\b{name}\s*\(", implemented_source):
+            continue
+        result = " ".join(result.split())
+        body = {"fmi3Status": "return fmi3Error;", "fmi3Instance": "return NULL;", "void": "",
+                "const char*": 'return "3.0";'}.get(result, "return 0;")
+        lines.append(f"{result} {name}({' '.join(arguments.split())}) {{ {body} }}")
+    return "\n".join(lines) + "\n"
 
 
 def build_all(out_dir: Path, root: Path = FMU_SOURCES) -> list[Path]:

@@ -194,3 +194,22 @@ def test_build_needs_a_compiler(tmp_path, monkeypatch):
     with pytest.raises((FmuBuildError, OSError)):
         build_fmu(source_folders()[0], tmp_path)
     shutil.rmtree(tmp_path, ignore_errors=True)
+
+
+def test_bekker_fmi3_fmu_reproduces_the_native_slave(fmus, tmp_path):
+    """FMI 3.0 Bekker FMU, soil passed in by the orchestrator: the default scenario's first 6 s."""
+    data = yaml.safe_load((EXAMPLES / "fmu" / "bekker_fmu3.yaml").read_text())
+    data["simulation"]["end_time_s"] = 6.0
+    contact = data["rover"]["wheel_defaults"]["contact"]
+    contact["path"] = str(fmus["bekker_contact"])
+    contact["parameters"]["unit_weight"] = 1500.0 * 1.62  # density * gravity, as the native slave computes it
+    native = copy.deepcopy(data)
+    native["rover"]["wheel_defaults"]["contact"] = {"type": "bekker"}
+    a, b = WheelLoads(), WheelLoads()
+    run(data, tmp_path / "fmu", [a])
+    run(native, tmp_path / "native", [b])
+    fmu_wrenches, native_wrenches = np.array(a.rows), np.array(b.rows)
+    loads = [2, 8]
+    assert native_wrenches[-1, loads].min() > 10.0
+    np.testing.assert_allclose(fmu_wrenches[:, loads], native_wrenches[:, loads], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(fmu_wrenches, native_wrenches, rtol=1e-7, atol=1e-8)

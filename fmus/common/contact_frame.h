@@ -9,6 +9,8 @@
  * The arithmetic below follows cosim/terrain.py and contact_slaves/geometry.py operation by operation,
  * so that FMU and native slave give the same numbers.
  */
+#define PI_ 3.141592653589793  /* Python math.pi, the same double */
+
 typedef struct {
     double centre[3], axle[3], velocity[3], omega[3];
     double sinkage, e_x[3], e_z[3], v_forward, v_normal, v_lateral, spin;

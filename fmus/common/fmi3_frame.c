@@ -1,0 +1,96 @@
+/* A minimal FMI 3.0 co-simulation frame around a stateless contact model (Float64 variables only).
+ *
+ * The model (one .c file that includes this one) provides MODEL_IDENTIFIER, MODEL_TOKEN, N_REALS,
+ * START[N_REALS] and model_step(double *r, double step_size, char *message) (0 = ok). The other FMI 3.0
+ * functions fmpy binds are generated as error-returning stubs at build time (cosim/fmu_build.py) from
+ * fmi3FunctionTypes.h, into sources/fmi3_stubs.c.
+ */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <math.h>
+#include "fmi3Functions.h"
+
+typedef struct {
+    double r[N_REALS];
+    fmi3InstanceEnvironment environment;
+    fmi3LogMessageCallback log;
+    int logging;
+} Instance;
+
+static void log_message(Instance *inst, fmi3Status status, const char *category, const char *message) {
+    if (inst && inst->log && (inst->logging || status >= fmi3Warning)) inst->log(inst->environment, status, category, message);
+}
+
+const char *fmi3GetVersion(void) { return fmi3Version; }
+
+fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean on, size_t n, const fmi3String categories[]) {
+    ((Instance *)instance)->logging = on;
+    return fmi3OK;
+}
+
+fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3String resources, fmi3Boolean visible,
+                                         fmi3Boolean logging, fmi3Boolean eventModeUsed, fmi3Boolean earlyReturnAllowed,
+                                         const fmi3ValueReference required[], size_t nRequired,
+                                         fmi3InstanceEnvironment environment, fmi3LogMessageCallback log,
+                                         fmi3IntermediateUpdateCallback intermediateUpdate) {
+    if (strcmp(token, MODEL_TOKEN) != 0) return NULL;
+    Instance *inst = calloc(1, sizeof(Instance));
+    if (!inst) return NULL;
+    memcpy(inst->r, START, sizeof(START));
+    inst->environment = environment;
+    inst->log = log;
+    inst->logging = logging;
+    log_message(inst, fmi3OK, "logEvents", "instantiated " MODEL_IDENTIFIER);
+    return inst;
+}
+
+void fmi3FreeInstance(fmi3Instance instance) { free(instance); }
+
+fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined, fmi3Float64 tolerance,
+                                       fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
+    return fmi3OK;
+}
+fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) { return fmi3OK; }
+fmi3Status fmi3EnterStepMode(fmi3Instance instance) { return fmi3OK; }
+fmi3Status fmi3Terminate(fmi3Instance instance) { return fmi3OK; }
+fmi3Status fmi3Reset(fmi3Instance instance) {
+    memcpy(((Instance *)instance)->r, START, sizeof(START));
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 values[],
+                          size_t nValues) {
+    Instance *inst = instance;
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] >= N_REALS) { log_message(inst, fmi3Error, "logStatusError", "fmi3GetFloat64: unknown value reference"); return fmi3Error; }
+        values[i] = inst->r[vr[i]];
+    }
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Float64 values[],
+                          size_t nValues) {
+    Instance *inst = instance;
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] >= N_REALS) { log_message(inst, fmi3Error, "logStatusError", "fmi3SetFloat64: unknown value reference"); return fmi3Error; }
+        inst->r[vr[i]] = values[i];
+    }
+    return fmi3OK;
+}
+
+fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 t, fmi3Float64 h, fmi3Boolean noSetFMUStatePrior,
+                      fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation, fmi3Boolean *earlyReturn,
+                      fmi3Float64 *lastSuccessfulTime) {
+    Instance *inst = instance;
+    char message[256] = "";
+    *eventHandlingNeeded = fmi3False;
+    *terminateSimulation = fmi3False;
+    *earlyReturn = fmi3False;
+    *lastSuccessfulTime = t + h;
+    if (model_step(inst->r, h, message)) {
+        log_message(inst, fmi3Error, "logStatusError", message);
+        return fmi3Error;
+    }
+    return fmi3OK;
+}
