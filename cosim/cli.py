@@ -45,7 +45,23 @@ def main(argv=None) -> int:
     check.add_argument("scenario")
     build = commands.add_parser("build-fmus", help="compile the FMUs in fmus/ with the system C compiler")
     build.add_argument("--out", default="fmus/build", help="output directory (default: fmus/build)")
+    export = commands.add_parser("export-fmu", help="export a native contact slave as an FMI 2.0 FMU (pythonfmu)")
+    export.add_argument("contact", help="penalty, bekker or rigid")
+    export.add_argument("--out", default="fmus/build", help="output directory (default: fmus/build)")
     args = parser.parse_args(argv)
+    if args.command == "export-fmu":
+        from .fmu_export import EXPORTABLE, export_fmu
+
+        if args.contact not in EXPORTABLE:
+            print(f"error: cannot export contact type {args.contact!r}; exportable: {', '.join(EXPORTABLE)}",
+                  file=sys.stderr)
+            return 2
+        try:
+            print(export_fmu(args.contact, Path(args.out)))
+        except ImportError as exc:
+            print(f"error: export needs pythonfmu (pip install pythonfmu): {exc}", file=sys.stderr)
+            return 3
+        return 0
     if args.command == "build-fmus":
         from .fmu_build import FmuBuildError, build_all
 

@@ -213,3 +213,63 @@ def test_bekker_fmi3_fmu_reproduces_the_native_slave(fmus, tmp_path):
     assert native_wrenches[-1, loads].min() > 10.0
     np.testing.assert_allclose(fmu_wrenches[:, loads], native_wrenches[:, loads], rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(fmu_wrenches, native_wrenches, rtol=1e-7, atol=1e-8)
+
+
+@pytest.mark.parametrize("tier", ["penalty", "bekker"])
+def test_exported_fmu_runs_in_fmpy_alone_and_matches_the_native_slave(tier, tmp_path):
+    """Export a native slave with pythonfmu; drive the FMU with fmpy only (no orchestrator) on a 20 deg
+    ramp and compare with the native slave on the same ramp."""
+    pytest.importorskip("pythonfmu")
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    from contact_slaves import SLAVE_TYPES as TYPES
+    from cosim.contract import WheelSpec, WheelState
+    from cosim.fmu_export import export_fmu
+    from cosim.terrain import ramp_terrain
+
+    path = export_fmu(tier, tmp_path)
+    description = read_model_description(str(path))
+    refs = {v.name: v.valueReference for v in description.modelVariables}
+    fmu = FMU2Slave(guid=description.guid, unzipDirectory=extract(str(path)),
+                    modelIdentifier=description.coSimulation.modelIdentifier, instanceName="exported")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+
+    angle = math.radians(20.0)
+    terrain = ramp_terrain((0.0, 3.0), (-0.2, 0.2), 0.01, 1.0, 20.0)
+    spec = WheelSpec("native", 0.125, 0.125, 2.0, 12, 0.01, 25.0, 1.62)
+    slave_cls, params_cls = TYPES[tier]
+    native = slave_cls(params_cls())
+    native.setup(spec, terrain)
+    native.start(0.0)
+    inputs = [refs[n] for n in (["frame_a.r_0[%d]" % (i + 1) for i in range(3)]
+                                + ["frame_a.R.T[%d,%d]" % (i + 1, j + 1) for i in range(3) for j in range(3)]
+                                + ["v_0[%d]" % (i + 1) for i in range(3)] + ["frame_a.R.w[%d]" % (i + 1) for i in range(3)]
+                                + ["terrain.point[%d]" % (i + 1) for i in range(3)]
+                                + ["terrain.normal[%d]" % (i + 1) for i in range(3)])]
+    outputs = [refs[n] for n in ["frame_a.f[%d]" % (i + 1) for i in range(3)] + ["frame_a.t[%d]" % (i + 1) for i in range(3)]]
+    compared = 0
+    for n, x in enumerate(np.linspace(1.5, 2.5, 40)):
+        depth = 0.002 + 0.02 * (n % 7) / 7  # rim below the slope, along its normal
+        surface = (x - 1.0) * math.tan(angle)
+        centre = np.array([x, 0.0, surface + (0.125 - depth) / math.cos(angle)])
+        spin = 0.3 * n
+        rotation = np.array([[math.cos(spin), 0.0, math.sin(spin)], [0.0, 1.0, 0.0], [-math.sin(spin), 0.0, math.cos(spin)]])
+        velocity, omega = np.array([0.1, 0.002 * (n % 3), -0.01]), np.array([0.0, 0.9, 0.0])
+        state = WheelState("native", n * 1e-3, centre, rotation, velocity, omega)
+        expected = native.do_step(n * 1e-3, 1e-3, state).wrench.to_array()
+        plane_point = [x, 0.0, surface]
+        normal = [-math.sin(angle), 0.0, math.cos(angle)]
+        values = [*centre, *rotation.T.reshape(9), *velocity, *(rotation.T @ omega), *plane_point, *normal]
+        fmu.setReal(inputs, values)
+        fmu.doStep(n * 1e-3, 1e-3)
+        cut = np.array(fmu.getReal(outputs))
+        on_wheel = np.concatenate([-(rotation @ cut[:3]), -(rotation @ cut[3:])])
+        np.testing.assert_allclose(on_wheel, expected, rtol=1e-9, atol=1e-9 * max(1.0, np.abs(expected).max()))
+        compared += np.abs(expected).max() > 1.0
+    fmu.terminate()
+    fmu.freeInstance()
+    assert compared > 20  # most states were in loaded contact
