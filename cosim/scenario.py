@@ -6,6 +6,7 @@ This is the one place in ``cosim`` that knows the concrete master and slave pack
 from __future__ import annotations
 
 import json
+import logging
 import math
 import os
 import platform
@@ -108,9 +109,34 @@ def _finite_or_null(value):
 
 
 def run_scenario(scenario: Scenario, out_dir=None, progress: bool = True, extra_observers=()) -> dict:
-    """Run a scenario; stream the CSV into ``out_dir`` and write summary.json (also when it fails)."""
+    """Run a scenario; stream the CSV into ``out_dir`` and write summary.json (also when it fails).
+
+    ``run.log`` in ``out_dir`` collects the run's log, FMU log messages included (logger ``cosim``).
+    """
     out = Path(out_dir or scenario.output_dir)
     out.mkdir(parents=True, exist_ok=True)
+    log = logging.getLogger("cosim")
+    handler = logging.FileHandler(out / "run.log", mode="w")
+    handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+    log.addHandler(handler)
+    if log.level == logging.NOTSET or log.level > logging.INFO:
+        log.setLevel(logging.INFO)
+    try:
+        log.info("scenario %s: %d wheels (%s), %d steps of %g s", scenario.name, len(scenario.wheels),
+                 ", ".join(f"{w.wheel_id}={w.contact.type}" for w in scenario.wheels), scenario.simulation.n_steps,
+                 scenario.simulation.communication_step_s)
+        summary = _run(scenario, out, progress, extra_observers)
+        log.info("finished: %s", summary["status"])
+        return summary
+    except BaseException as exc:
+        log.error("failed: %s", exc)
+        raise
+    finally:
+        log.removeHandler(handler)
+        handler.close()
+
+
+def _run(scenario: Scenario, out: Path, progress: bool, extra_observers) -> dict:
     sim = scenario.simulation
     terrain = build_terrain(scenario.terrain)
     master = build_master(scenario, terrain)
@@ -154,7 +180,7 @@ def run_scenario(scenario: Scenario, out_dir=None, progress: bool = True, extra_
             "wheels": {w.wheel_id: {"contact": w.contact.type, **{f"mean_{k}": v for k, v in
                                                                    recorder.means()[w.wheel_id].items()}}
                        for w in scenario.wheels},
-            "outputs": {"timeseries": "timeseries.csv", "terrain": snapshots.files},
+            "outputs": {"timeseries": "timeseries.csv", "log": "run.log", "terrain": snapshots.files},
             "terrain": {"shape": list(terrain.shape), "spacing_m": terrain.spacing_m,
                         "memory_bytes": terrain.memory_bytes, "volume_change_m3": terrain.volume_m3() - initial_volume},
             "versions": _versions(),

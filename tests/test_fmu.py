@@ -146,6 +146,7 @@ def test_fmu_error_status_is_reported_with_call_and_time(fmus, tmp_path, caplog)
     assert any("non-finite contact force" in r.getMessage() for r in caplog.records)  # the FMU's own log
     summary = yaml.safe_load((tmp_path / "summary.json").read_text())
     assert summary["status"] == "failed" and "fmi2DoStep" in summary["error"]
+    assert "non-finite contact force" in (tmp_path / "run.log").read_text()  # routed to the run's log
 
 
 def test_nan_outputs_are_an_error_and_the_instance_is_freed(fmus, tmp_path, monkeypatch):
