@@ -120,6 +120,9 @@ def test_gravity_presets_set_the_wheel_loads(run_in, preset, g):
 def test_every_example_validates():
     from contact_slaves import SLAVE_TYPES
     from cosim.config import load_scenario
+    from cosim.fmu_build import FMU_SOURCES, build_all
+
+    build_all(FMU_SOURCES / "build")  # the FMU examples use fmus/build, as after `cosim build-fmus`
 
     files = sorted(EXAMPLES.rglob("*.yaml"))
     assert len(files) >= 4
