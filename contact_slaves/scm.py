@@ -80,7 +80,11 @@ class ScmParameters:
     # 1.5e4 Pa s/m of a fixed coefficient left a parked rover ringing at +-4 % of its load
     elastic_damping_ratio: float = 0.5
     bulldozing: bool = True
-    bulldozing_flow_fraction: float = 1.0  # 1: all displaced soil moves to the rim (no compaction)
+    # Share of the plastically displaced volume moved to the rim; the rest is compaction (1: none, volume
+    # conserved). Default 0.25: the seed paper's simulant is loose and highly compressible. Measured on
+    # the paper rover: with 1.0 the wheel rides on its own bow wave (6.8 mm sinkage against 21.5 mm for
+    # single-point Bekker on the same soil), with 0.25 it sinks 18.7 mm.
+    bulldozing_flow_fraction: float = 0.25
     erosion: bool = True
     erosion_iterations: int = 30
     erosion_tolerance_m: float = 1e-5  # 0.03 deg of slope at a 1 cm grid

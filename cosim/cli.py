@@ -34,6 +34,25 @@ def _print_summary(summary, out_dir):
     print(f"results in {out_dir}/ (timeseries.csv, summary.json, {', '.join(summary['outputs']['terrain'])})")
 
 
+def _experiment(args) -> int:
+    from .experiment import load_experiment, run_experiment
+
+    try:
+        experiment = load_experiment(args.experiment)
+        out = Path(args.out or f"results/{experiment.name}")
+        result = run_experiment(experiment, out, args.end_time, progress=not args.quiet)
+    except ConfigError as exc:
+        print(f"error: {args.experiment}: {exc}", file=sys.stderr)
+        return 2
+    except CosimError as exc:
+        print(f"error: {args.experiment}: {exc}", file=sys.stderr)
+        return 3
+    costs = result["costs_cpu_per_sim"]
+    print("cpu/sim: " + ", ".join(f"{s} {c:.3f}" for s, c in costs.items()))
+    print(f"report in {out}/ (report.md, table.md, table.csv, fig_*.png)")
+    return 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="cosim", description="Rover wheel-ground contact co-simulation")
     commands = parser.add_subparsers(dest="command", required=True)
@@ -45,10 +64,17 @@ def main(argv=None) -> int:
     check.add_argument("scenario")
     build = commands.add_parser("build-fmus", help="compile the FMUs in fmus/ with the system C compiler")
     build.add_argument("--out", default="fmus/build", help="output directory (default: fmus/build)")
+    experiment = commands.add_parser("experiment", help="run the paper's setups and write a comparison report")
+    experiment.add_argument("experiment")
+    experiment.add_argument("--out", help="report directory (default: results/<name>)")
+    experiment.add_argument("--end-time", type=float, help="simulated time per setup (s), overrides the file")
+    experiment.add_argument("--quiet", action="store_true", help="no progress bars")
     export = commands.add_parser("export-fmu", help="export a native contact slave as an FMI 2.0 FMU (pythonfmu)")
     export.add_argument("contact", help="penalty, bekker or rigid")
     export.add_argument("--out", default="fmus/build", help="output directory (default: fmus/build)")
     args = parser.parse_args(argv)
+    if args.command == "experiment":
+        return _experiment(args)
     if args.command == "export-fmu":
         from .fmu_export import EXPORTABLE, export_fmu
 

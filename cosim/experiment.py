@@ -16,7 +16,8 @@ Quantities: the rover's travelled distance is the chassis' x minus its start; tr
 load are the contact force on the wheel resolved along and normal to the undisturbed surface under the
 wheel (the slope on the ramp); sinkage is the absolute sinkage, the depth of the rim's lowest point
 below the undisturbed surface (for every tier alike, as in the paper); velocity is the chassis speed.
-Quasi-stationary windows are ranges of travelled distance given in the experiment file.
+Quasi-stationary windows: on the flat a range of travelled distance, on the slope the last seconds of
+each run (setups climb at different speeds, and some do not climb at all).
 """
 from __future__ import annotations
 
@@ -45,7 +46,7 @@ class Experiment:
     setups: dict  # setup name -> {wheel id: contact mapping}
     reference: str
     flat_window_m: tuple[float, float]
-    slope_window_m: tuple[float, float]
+    slope_last_s: float
     end_time_s: float
 
 
@@ -68,8 +69,8 @@ def load_experiment(path) -> Experiment:
         wheels.done()
     setups_section.done()
     reference = top.string("reference", next(iter(setups)), choices=tuple(setups))
-    windows = top.section("windows_travel_m", required=True)
-    flat, slope = windows.vector("flat", 2), windows.vector("slope", 2)
+    windows = top.section("windows", required=True)
+    flat, slope = windows.vector("flat_travel_m", 2), windows.number("slope_last_s")
     windows.done()
     end_time = top.number("end_time_s", base.get("simulation", {}).get("end_time_s", 20.0))
     name = top.string("name", path.stem)
@@ -144,7 +145,10 @@ def wheel_signals(run_dir: Path, wheel_ids, radius_m: float) -> dict:
 
 
 def window_mean(signals: dict, values: np.ndarray, window) -> float:
-    mask = (signals["travel_m"] >= window[0]) & (signals["travel_m"] <= window[1])
+    """Mean over a window: ("travel", (from, to)) in travelled distance or ("time", (from, to)) in s."""
+    kind, (low, high) = window
+    axis = signals["travel_m"] if kind == "travel" else signals["time_s"]
+    mask = (axis >= low) & (axis <= high)
     return float(values[mask].mean()) if mask.any() else math.nan
 
 
@@ -174,10 +178,8 @@ def write_report(experiment: Experiment, out_dir: Path, runs: dict) -> dict:
     radius = experiment.base["rover"].get("wheel_defaults", {}).get("radius_m", 0.125)
     signals = {s: wheel_signals(out_dir / _slug(s), wheel_ids, radius) for s in runs}
     ref = experiment.reference
-    # the slope window ends where every run still has data
-    end = min(s["travel_m"].max() for s in signals.values())
-    slope_window = (experiment.slope_window_m[0], min(experiment.slope_window_m[1], end))
-    windows = {"flat": experiment.flat_window_m, "slope": slope_window}
+    end = min(s["time_s"].max() for s in signals.values())
+    windows = {"flat": ("travel", experiment.flat_window_m), "slope": ("time", (end - experiment.slope_last_s, end))}
 
     # -- table -------------------------------------------------------------------------------------
     rows = []
@@ -239,8 +241,7 @@ def write_report(experiment: Experiment, out_dir: Path, runs: dict) -> dict:
         axes[0].legend()
         for axis in axes:
             axis.grid(alpha=0.3)
-            for window in windows.values():
-                axis.axvspan(*window, color="0.9", zorder=0)
+            axis.axvspan(*experiment.flat_window_m, color="0.9", zorder=0)
         fig.tight_layout()
         fig.savefig(out_dir / name, dpi=110)
         plt.close(fig)
@@ -308,11 +309,17 @@ def _findings(experiment, rows, rms, costs, front, rear):
 
 def _report_text(experiment, runs, costs, findings, windows, out_dir):
     ref = experiment.reference
+    described = []
+    for setup in runs:
+        wheels = ", ".join(f"{w}={m.get('type')}" for w, m in experiment.setups[setup].items())
+        described.append(f"{setup} ({wheels})")
     lines = [f"# {experiment.name}: homogeneous vs heterogeneous wheel-ground contact", "",
-             f"Setups: {', '.join(f'{s} ({c})' for s, c in ((s, ', '.join(f'{w}={m.get(\"type\")}' for w, m in experiment.setups[s].items())) for s in runs))}.",
-             f"Reference: {ref}. Simulated {next(iter(runs.values()))['simulated_time_s']:.1f} s each; quasi-stationary "
-             f"windows of travelled distance: flat {windows['flat'][0]:.2f}-{windows['flat'][1]:.2f} m, slope "
-             f"{windows['slope'][0]:.2f}-{windows['slope'][1]:.2f} m.", "",
+             f"Setups: {', '.join(described)}.",
+             f"Reference: {ref}. Simulated {next(iter(runs.values()))['simulated_time_s']:.1f} s each. Quasi-stationary "
+             f"windows: flat, travelled distance {windows['flat'][1][0]:.2f}-{windows['flat'][1][1]:.2f} m (both "
+             f"wheels on the flat); slope, the last {experiment.slope_last_s:g} s of each run, "
+             f"t = {windows['slope'][1][0]:.1f}-{windows['slope'][1][1]:.1f} s (climbing, or stuck, wherever "
+             "each setup got to).", "",
              "Figures: fig_front_wheel.png, fig_rear_wheel.png (paper Figs 7, 8), fig_sinkage_velocity.png (Fig 9), "
              "fig_rut_*.png (Fig 10), fig_cost.png (Fig 11). Numbers: table.md / table.csv, report.json.", "",
              "## Findings", ""]

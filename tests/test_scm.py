@@ -61,7 +61,7 @@ def test_plate_settles_at_the_bekker_sinkage(soil_id, load_N, length, width):
 
 
 def test_plate_volume_is_conserved_without_compaction():
-    sinkage, _, _, terrain = settle_plate(80.0, 0.2, 0.1, SOILS["paper_table1"])
+    sinkage, _, _, terrain = settle_plate(80.0, 0.2, 0.1, SOILS["paper_table1"], ScmParameters(bulldozing_flow_fraction=1.0))
     change = terrain.heights - terrain.initial_heights
     rut = -change[change < 0].sum() * 0.01 ** 2
     assert rut > 0.9 * sinkage * 0.2 * 0.1  # the plate really pushed soil away
@@ -105,10 +105,10 @@ def scm_rover(end_time_s=6.0, **contact):
 
 @pytest.fixture(scope="module")
 def scm_pass(tmp_path_factory):
-    """The paper rover (SCM-SCM) over 6 s of flat soil, plus its final terrain."""
+    """The paper rover (SCM-SCM) over 6 s of flat soil without compaction, plus its final terrain."""
     from conftest import run
     out = tmp_path_factory.mktemp("scm_pass")
-    frame, summary = run(scm_rover(), out)
+    frame, summary = run(scm_rover(bulldozing_flow_fraction=1.0), out)
     return frame, summary, np.load(out / "terrain_end.npz"), out
 
 

@@ -1,0 +1,24 @@
+# The seed paper's experiment (its Sec. 3.2 and Figs 6-11): the paper rover (Table 1) driving over flat
+# soft soil to a quasi-stationary state, then up a 20 deg slope until stationary again, with three
+# contact setups. Rover, soil and terrain are those of examples/paper_rover.yaml: the 4000 x 400 mm
+# domain, the slope reached by the leading wheel after ~0.95 m of travel, 50 kg on the single track
+# (half of the 100 kg four-wheeled rover), lunar gravity, Table 1 soil with the documented defaults for
+# what Table 1 leaves out (cohesion 170 Pa, K = 0.0178 m, repose angle = friction angle).
+# Run: cosim experiment examples/experiment/paper_experiment.yaml --out results/experiment
+name: paper_experiment
+scenario: ../paper_rover.yaml
+end_time_s: 45.0
+reference: SCM-SCM
+setups:
+  SCM-SCM:
+    front: {type: scm}
+    rear: {type: scm}
+  Bekker-Bekker:
+    front: {type: bekker}
+    rear: {type: bekker}
+  SCM-Bekker:
+    front: {type: scm}
+    rear: {type: bekker}
+windows:
+  flat_travel_m: [0.45, 0.85]   # both wheels on the flat, after the start-up transient
+  slope_last_s: 10.0            # the last 10 s: climbing (or stuck) on the slope
