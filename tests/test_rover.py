@@ -124,10 +124,18 @@ def test_every_example_validates():
 
     build_all(FMU_SOURCES / "build")  # the FMU examples use fmus/build, as after `cosim build-fmus`
 
+    from cosim.experiment import load_experiment, setup_scenario
+    from cosim.config import parse_scenario
+
     files = sorted(EXAMPLES.rglob("*.yaml"))
     assert len(files) >= 4
     for path in files:
-        load_scenario(path, SLAVE_TYPES)
+        if path.parent.name == "experiment":  # experiment files: every setup must be a valid scenario
+            experiment = load_experiment(path)
+            for setup in experiment.setups:
+                parse_scenario(setup_scenario(experiment, setup), SLAVE_TYPES, experiment.base_dir)
+        else:
+            load_scenario(path, SLAVE_TYPES)
 
 
 def test_default_scenario_start_runs(run_in):
