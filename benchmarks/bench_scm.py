@@ -40,7 +40,6 @@ def scm_wheel_step_us(length_m: float, steps: int = 4000) -> tuple[float, int]:
     slave.start(0.0)
     speed, spin = 0.1, 0.9
     x0 = 0.5
-    rotation = np.eye(3)
 
     def state(n):
         angle = spin * n * 1e-3
@@ -52,7 +51,6 @@ def scm_wheel_step_us(length_m: float, steps: int = 4000) -> tuple[float, int]:
     for n in range(200):  # warm-up (compilation, first contact)
         slave.do_step(n * 1e-3, 1e-3, state(n))
         terrain.commit()
-    del rotation
     t0 = time.process_time()
     for n in range(200, 200 + steps):
         slave.do_step(n * 1e-3, 1e-3, state(n))
@@ -93,15 +91,16 @@ def main(argv=None) -> int:
     scm, bekker, none = {"type": "scm"}, {"type": "bekker"}, {"type": "none"}
     cases = {"SCM-SCM": (scm, scm, False), "SCM-Bekker": (scm, bekker, False), "Bekker-Bekker": (bekker, bekker, False),
              "MBS floor": (none, none, True)}
-    results = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for name, (front, rear, held) in cases.items():
+        for front, rear, held in cases.values():  # warm-up: numba compilation / cache load
             rover_cpu_per_sim(base, front, rear, 0.01, Path(tmp) / "warm", held)
-        for name, (front, rear, held) in cases.items():
-            runs = [rover_cpu_per_sim(base, front, rear, args.sim_time, Path(tmp) / f"{name}{i}", held)
-                    for i in range(args.repeats)]
-            results[name] = median(runs)
-            print(f"{name:<14} cpu/sim {results[name]:.4f}   (runs: {', '.join(f'{r:.4f}' for r in runs)})")
+        runs = {name: [] for name in cases}
+        for i in range(args.repeats):  # interleaved against machine noise
+            for name, (front, rear, held) in cases.items():
+                runs[name].append(rover_cpu_per_sim(base, front, rear, args.sim_time, Path(tmp) / f"{name}{i}", held))
+        results = {name: median(ratios) for name, ratios in runs.items()}
+        for name, ratios in runs.items():
+            print(f"{name:<14} cpu/sim {results[name]:.4f}   (runs: {', '.join(f'{r:.4f}' for r in ratios)})")
     ratio = results["SCM-Bekker"] / results["SCM-SCM"]
     floor = results["MBS floor"]
     contact_ratio = (results["SCM-Bekker"] - floor) / (results["SCM-SCM"] - floor)

@@ -14,7 +14,6 @@ import copy
 import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import yaml
@@ -53,7 +52,7 @@ def main(argv=None) -> int:
         "bekker-bekker": configured(base, {"type": "bekker"}, args.sim_time),
     }
     with tempfile.TemporaryDirectory() as tmp:
-        for name, data in cases.items():  # warm-up: numba compilation / cache load
+        for data in cases.values():  # warm-up: numba compilation / cache load
             cpu_per_sim(configured(data, data["rover"]["wheel_defaults"]["contact"], 0.01,
                                    data["rover"].get("fixed_chassis", False)), Path(tmp) / "warm")
         runs = {name: [] for name in cases}

@@ -325,7 +325,7 @@ def _read_drive(s: _Section, base: dict) -> dict:
     drive = dict(base)
     if s.has("mode"):
         drive["mode"] = s.string("mode", choices=DRIVE_MODES)
-    for key, default in base.items():
+    for key in base:
         if key != "mode" and s.has(key):
             drive[key] = s.number(key)
     s.done()
