@@ -34,6 +34,12 @@ def _print_summary(summary, out_dir):
     print(f"results in {out_dir}/ (timeseries.csv, summary.json, {', '.join(summary['outputs']['terrain'])})")
 
 
+def _report(source, exc: CosimError) -> int:
+    """One line on stderr; exit 2 for bad input, 3 for a run that failed."""
+    print(f"error: {source}: {exc}", file=sys.stderr)
+    return 2 if isinstance(exc, ConfigError) else 3
+
+
 def _experiment(args) -> int:
     from .experiment import load_experiment, run_experiment
 
@@ -41,12 +47,8 @@ def _experiment(args) -> int:
         experiment = load_experiment(args.experiment)
         out = Path(args.out or f"results/{experiment.name}")
         result = run_experiment(experiment, out, args.end_time, progress=not args.quiet)
-    except ConfigError as exc:
-        print(f"error: {args.experiment}: {exc}", file=sys.stderr)
-        return 2
     except CosimError as exc:
-        print(f"error: {args.experiment}: {exc}", file=sys.stderr)
-        return 3
+        return _report(args.experiment, exc)
     costs = result["costs_cpu_per_sim"]
     print("cpu/sim: " + ", ".join(f"{s} {c:.3f}" for s, c in costs.items()))
     print(f"report in {out}/ (report.md, table.md, table.csv, fig_*.png)")
@@ -119,12 +121,8 @@ def main(argv=None) -> int:
         summary = run_scenario(scenario, out_dir, progress=not args.quiet)
         _print_summary(summary, out_dir)
         return 0
-    except ConfigError as exc:
-        print(f"error: {args.scenario}: {exc}", file=sys.stderr)
-        return 2
     except CosimError as exc:
-        print(f"error: {args.scenario}: {exc}", file=sys.stderr)
-        return 3
+        return _report(args.scenario, exc)
     except KeyboardInterrupt:
         print("interrupted; results up to now are on disk", file=sys.stderr)
         return 130
