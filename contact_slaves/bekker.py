@@ -229,6 +229,8 @@ def bekker_wheel_step(centre, rotation, velocity, omega, heights, x_min, y_min, 
 class BekkerSlave(ContactSlave):
     """Single-point Bekker contact on the shared terrain surface (which SCM wheels may have deformed)."""
 
+    uses_soil = True
+
     diagnostic_names = ("sinkage_m", "slip", "wheel_load_N", "contact_area_m2", "drawbar_pull_N",
                         "grouser_thrust_N", "entry_angle_rad")
 

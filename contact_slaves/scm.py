@@ -56,7 +56,7 @@ from cosim.contract import StepResult, Wrench
 from cosim.slave import ContactSlave
 from cosim.terrain import SoilParameters
 
-from .geometry import slip_ratio
+from .geometry import cross3, slip_ratio
 
 LAYER_PLASTIC = "scm_plastic_sinkage_m"
 LAYER_SHEAR_X = "scm_shear_x_m"
@@ -66,6 +66,7 @@ BODY_WHEEL = 0
 BODY_PLATE = 1  # a flat rectangular plate (bevameter / plate-sinkage tests)
 
 N_DIAGNOSTICS = 9
+_UP = np.array([0.0, 0.0, 1.0])
 
 
 @dataclass(frozen=True)
@@ -448,6 +449,8 @@ def scm_layers(terrain):
 class ScmSlave(ContactSlave):
     """SCM contact of one wheel on the shared deformable terrain."""
 
+    uses_soil = True
+
     diagnostic_names = ("sinkage_m", "slip", "wheel_load_N", "contact_area_m2", "contact_nodes",
                         "characteristic_width_m", "displaced_volume_m3", "bulldozed_volume_m3", "erosion_sweeps",
                         "elastic_modulus_Pa_per_m")
@@ -476,7 +479,7 @@ class ScmSlave(ContactSlave):
         stage_scm_changes(tr, self.owner, i0, j0, d_height, d_plastic, d_shear_x, d_shear_y)
         axle = state.rotation[:, 1]
         spin = float(state.angular_velocity_rad_per_s.dot(axle))
-        forward = np.cross(axle, (0.0, 0.0, 1.0))
+        forward = cross3(axle, _UP)  # np.cross costs ~10 us per call, the compiled one ~1 us
         slip = slip_ratio(spin, self.wheel.radius_m, float(state.velocity_m_per_s.dot(forward)),
                           self.params.slip_speed_eps_m_per_s)
         sinkage, nodes, area, width, displaced, bulldozed, sweeps, load, elastic = diag.tolist()

@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .config import _Section
 from .contract import StepResult, Wrench
 from .errors import ConfigError, SimulationError
 from .slave import ContactSlave
@@ -71,8 +72,6 @@ class FmuConfig:
     parameters: tuple[tuple[str, float], ...] = ()
     diagnostics: tuple[tuple[str, str], ...] = ()
     record: tuple[str, ...] = ()
-    fmi_version: str = ""
-    model_name: str = ""
 
     @classmethod
     def from_config(cls, section, base_dir: Path) -> "FmuConfig":
@@ -89,8 +88,6 @@ def _names(section, key, size):
 
 
 def _read_mapping(parent, quantity):
-    from .config import _Section  # the YAML reader; imported here to keep the module order simple
-
     raw = parent.raw(quantity)
     size = _SIZES[quantity]
     if isinstance(raw, dict):
@@ -189,7 +186,7 @@ def read_fmu_config(section, base_dir: Path) -> FmuConfig:
                          "output")
     section.done()
     return FmuConfig(str(path), tuple(inputs), tuple(outputs), tuple(soil_inputs), tuple(parameters),
-                     tuple(diagnostics), tuple(record), description.fmiVersion, description.modelName)
+                     tuple(diagnostics), tuple(record))
 
 
 def _check_binary(path: Path, description, where):

@@ -34,6 +34,8 @@ class ContactSlave(ABC):
     diagnostic_names: tuple[str, ...] = ()
     #: True when get_state/set_state are implemented
     can_get_set_state: bool = False
+    #: True when the slave takes soil parameters (``soil=`` at construction, default: the terrain's)
+    uses_soil: bool = False
 
     def setup(self, wheel: WheelSpec, terrain) -> None:
         """Receive the wheel geometry and the shared terrain; default keeps both."""

@@ -46,6 +46,9 @@ _AXLE_Z_TO_Y = RotationMatrixX(-math.pi / 2)  # torsional connectors act about t
 # Lie-group rotation-vector nodes: no Euler-parameter constraint, measured 22 us per solver step for the
 # two-wheel rover against 34 us with Euler parameters (benchmarks/), and no singularity as wheels spin.
 _NODE_TYPE = exu.NodeType.RotationRotationVector
+# The pre-step callback allocates a few small arrays per step by design (wheel states); Exudyn would warn
+# that "user functions allocate memory", which is expected here.
+exu.solver.solverCheckMemoryAllocationsThreshold = max(exu.solver.solverCheckMemoryAllocationsThreshold, 10**12)
 
 
 @dataclass(frozen=True)
@@ -255,9 +258,6 @@ class ExudynMaster:
             return True
 
         self.mbs.SetPreStepUserFunction(pre_step)
-        # The callback allocates a few small arrays per step by design (wheel states); Exudyn would warn
-        # that "user functions allocate memory", which is expected here.
-        exu.solver.solverCheckMemoryAllocationsThreshold = max(exu.solver.solverCheckMemoryAllocationsThreshold, 10**12)
         try:
             ok = self.mbs.SolveDynamic(settings, solverType=exu.DynamicSolverType.GeneralizedAlpha,
                                        showHints=False, showCausingItems=False)
