@@ -113,7 +113,81 @@ def _rig(args) -> int:
     return 0
 
 
-def main(argv=None) -> int:
+def _export_fmu(args) -> int:
+    from .fmu_export import EXPORTABLE, export_fmu
+
+    if args.contact not in EXPORTABLE:
+        print(f"error: cannot export contact type {args.contact!r}; exportable: {', '.join(EXPORTABLE)}",
+              file=sys.stderr)
+        return 2
+    try:
+        print(export_fmu(args.contact, Path(args.out)))
+    except ImportError as exc:
+        print(f"error: export needs pythonfmu (pip install pythonfmu): {exc}", file=sys.stderr)
+        return 3
+    return 0
+
+
+def _build_fmus(args) -> int:
+    from .fmu_build import FmuBuildError, build_all
+
+    try:
+        for path in build_all(Path(args.out)):
+            print(path)
+    except FmuBuildError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 3
+    return 0
+
+
+def _read_scenario(path):
+    """A rover scenario file -> Scenario; a rig file is refused with the command that runs it."""
+    from .rig import is_rig_data
+
+    data = load_yaml(path)
+    if is_rig_data(data):
+        raise ConfigError("rig", f"a single-wheel rig file: run it with `cosim rig {path}`")
+    path = Path(path)
+    return parse_scenario(data, _slave_types(), path.parent, path.stem)
+
+
+def _validate(args) -> int:
+    from .rig import is_rig_data
+
+    try:
+        data = load_yaml(args.scenario)
+        if is_rig_data(data):
+            return _validate_rig(args.scenario, data)
+        scenario = _read_scenario(args.scenario)
+        from .scenario import build_terrain, check_start_on_terrain
+
+        check_start_on_terrain(scenario, build_terrain(scenario.terrain))
+    except CosimError as exc:
+        return _report(args.scenario, exc)
+    print(f"{args.scenario}: ok ({len(scenario.wheels)} wheels: "
+          f"{', '.join(f'{w.wheel_id}={w.contact.type}' for w in scenario.wheels)}; "
+          f"{scenario.simulation.n_steps} steps of {scenario.simulation.communication_step_s:g} s)")
+    return 0
+
+
+def _run(args) -> int:
+    try:
+        scenario = _read_scenario(args.scenario)
+        from .scenario import run_scenario
+
+        out_dir = args.out or scenario.output_dir
+        _make_out_dir(out_dir, "--out" if args.out else "output.dir")
+        summary = run_scenario(scenario, out_dir, progress=not args.quiet)
+    except CosimError as exc:
+        return _report(args.scenario, exc)
+    except KeyboardInterrupt:
+        print("interrupted; results up to now are on disk", file=sys.stderr)
+        return 130
+    _print_summary(summary, out_dir)
+    return 0
+
+
+def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="cosim", description="Rover wheel-ground contact co-simulation")
     commands = parser.add_subparsers(dest="command", required=True)
     run = commands.add_parser("run", help="run a scenario and write results")
@@ -141,66 +215,17 @@ def main(argv=None) -> int:
     export = commands.add_parser("export-fmu", help="export a native contact slave as an FMI 2.0 FMU (pythonfmu)")
     export.add_argument("contact", help="penalty, bekker or rigid")
     export.add_argument("--out", default="fmus/build", help="output directory (default: fmus/build)")
-    args = parser.parse_args(argv)
-    if args.command == "validation":
-        return _validation(args)
-    if args.command == "experiment":
-        return _experiment(args)
-    if args.command == "rig":
-        return _rig(args)
-    if args.command == "export-fmu":
-        from .fmu_export import EXPORTABLE, export_fmu
+    return parser
 
-        if args.contact not in EXPORTABLE:
-            print(f"error: cannot export contact type {args.contact!r}; exportable: {', '.join(EXPORTABLE)}",
-                  file=sys.stderr)
-            return 2
-        try:
-            print(export_fmu(args.contact, Path(args.out)))
-        except ImportError as exc:
-            print(f"error: export needs pythonfmu (pip install pythonfmu): {exc}", file=sys.stderr)
-            return 3
-        return 0
-    if args.command == "build-fmus":
-        from .fmu_build import FmuBuildError, build_all
 
-        try:
-            for path in build_all(Path(args.out)):
-                print(path)
-        except FmuBuildError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 3
-        return 0
-    try:
-        from .rig import is_rig_data
+# one function per command; each returns the exit code
+COMMANDS = {"run": _run, "validate": _validate, "rig": _rig, "validation": _validation, "experiment": _experiment,
+            "build-fmus": _build_fmus, "export-fmu": _export_fmu}
 
-        data = load_yaml(args.scenario)
-        if is_rig_data(data):
-            if args.command == "validate":
-                return _validate_rig(args.scenario, data)
-            raise ConfigError("rig", f"a single-wheel rig file: run it with `cosim rig {args.scenario}`")
-        path = Path(args.scenario)
-        scenario = parse_scenario(data, _slave_types(), path.parent, path.stem)
-        if args.command == "validate":
-            from .scenario import build_terrain, check_start_on_terrain
 
-            check_start_on_terrain(scenario, build_terrain(scenario.terrain))
-            print(f"{args.scenario}: ok ({len(scenario.wheels)} wheels: "
-                  f"{', '.join(f'{w.wheel_id}={w.contact.type}' for w in scenario.wheels)}; "
-                  f"{scenario.simulation.n_steps} steps of {scenario.simulation.communication_step_s:g} s)")
-            return 0
-        from .scenario import run_scenario
-
-        out_dir = args.out or scenario.output_dir
-        _make_out_dir(out_dir, "--out" if args.out else "output.dir")
-        summary = run_scenario(scenario, out_dir, progress=not args.quiet)
-        _print_summary(summary, out_dir)
-        return 0
-    except CosimError as exc:
-        return _report(args.scenario, exc)
-    except KeyboardInterrupt:
-        print("interrupted; results up to now are on disk", file=sys.stderr)
-        return 130
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    return COMMANDS[args.command](args)
 
 
 if __name__ == "__main__":
