@@ -10,6 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from . import __version__
 from .config import load_yaml, parse_scenario
 from .errors import ConfigError, CosimError
 
@@ -140,11 +141,20 @@ def _build_fmus(args) -> int:
     return 0
 
 
-def _read_scenario(path):
-    """A rover scenario file -> Scenario; a rig file is refused with the command that runs it."""
+def _read_data(args):
+    """The file's YAML data with the command line's --set and --end-time applied."""
+    from .overrides import apply_overrides
+
+    assignments = list(args.set)
+    if args.end_time is not None:
+        assignments.append(f"simulation.end_time_s={args.end_time!r}")
+    return apply_overrides(load_yaml(args.scenario), assignments)
+
+
+def _read_scenario(path, data):
+    """A rover scenario's data -> Scenario; a rig file is refused with the command that runs it."""
     from .rig import is_rig_data
 
-    data = load_yaml(path)
     if is_rig_data(data):
         raise ConfigError("rig", f"a single-wheel rig file: run it with `cosim rig {path}`")
     path = Path(path)
@@ -155,10 +165,10 @@ def _validate(args) -> int:
     from .rig import is_rig_data
 
     try:
-        data = load_yaml(args.scenario)
+        data = _read_data(args)
         if is_rig_data(data):
             return _validate_rig(args.scenario, data)
-        scenario = _read_scenario(args.scenario)
+        scenario = _read_scenario(args.scenario, data)
         from .scenario import build_terrain, check_start_on_terrain
 
         check_start_on_terrain(scenario, build_terrain(scenario.terrain))
@@ -172,7 +182,7 @@ def _validate(args) -> int:
 
 def _run(args) -> int:
     try:
-        scenario = _read_scenario(args.scenario)
+        scenario = _read_scenario(args.scenario, _read_data(args))
         from .scenario import run_scenario
 
         out_dir = args.out or scenario.output_dir
@@ -187,8 +197,17 @@ def _run(args) -> int:
     return 0
 
 
+def _add_override_options(command) -> None:
+    command.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
+                         help="override a value of the file, e.g. rover.wheels[0].contact.type=scm (repeatable; "
+                              "the value is read as YAML)")
+    command.add_argument("--end-time", type=float, metavar="SECONDS",
+                         help="simulated time (s), the same as --set simulation.end_time_s=SECONDS")
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="cosim", description="Rover wheel-ground contact co-simulation")
+    parser.add_argument("--version", action="version", version=f"cosim (rover-cosim) {__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
     run = commands.add_parser("run", help="run a scenario and write results")
     run.add_argument("scenario")
@@ -196,6 +215,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     check = commands.add_parser("validate", help="check a scenario or a rig file without running it")
     check.add_argument("scenario")
+    for command in (run, check):
+        _add_override_options(command)
     rig = commands.add_parser("rig", help="run a single-wheel test rig file (slip or towed sweeps, multipass)")
     rig.add_argument("rig")
     rig.add_argument("--out", help="output directory (default: output.dir of the file)")
