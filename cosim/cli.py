@@ -26,14 +26,25 @@ def _print_summary(summary, out_dir):
           f"{summary['steps']} steps; wall {summary['wall_time_s']:.2f} s, cpu {summary['cpu_time_s']:.2f} s "
           f"(first step {summary['first_step_cpu_time_s']:.2f} s: set-up, kernel compilation); "
           f"cpu/sim of the stepping {summary['cpu_per_sim']:.4f}")
-    for wheel_id, stats in summary["wheels"].items():
+    wheels = summary["wheels"]
+    id_width = max(len(w) for w in wheels)
+    contact_width = max(len(stats["contact"]) for stats in wheels.values())
+    for wheel_id, stats in wheels.items():
         sinkage, slip, load = (stats[f"mean_{k}"] for k in ("sinkage_m", "slip", "wheel_load_N"))
-        if sinkage is None:  # a slave that reports no diagnostics
-            print(f"  wheel {wheel_id:<8} {stats['contact']:<8} (no sinkage/slip reported)")
-            continue
-        print(f"  wheel {wheel_id:<8} {stats['contact']:<8} mean sinkage {1000 * sinkage:7.2f} mm"
-              f"  mean slip {slip:+.3f}  mean load {load:8.2f} N")
+        print(f"  wheel {wheel_id:<{id_width}}  {stats['contact']:<{contact_width}}  "
+              f"mean sinkage {_value(sinkage, 1000, '7.2f')} mm  mean slip {_value(slip, 1, '+.3f')}  "
+              f"mean load {_value(load, 1, '8.2f')} N")
+    motion = summary["motion"]
+    if motion is not None:
+        print(f"  chassis travelled {motion['chassis_distance_m']:.3f} m, final speed "
+              f"{motion['chassis_final_speed_m_per_s']:.3f} m/s")
     print(f"results in {out_dir}/ (timeseries.csv, summary.json, {', '.join(summary['outputs']['terrain'])})")
+
+
+def _value(value, scale: float, spec: str) -> str:
+    """A mean for the table; a slave that does not report the quantity has none (null)."""
+    width = int(spec.lstrip("+").split(".")[0] or 0)
+    return f"{scale * value:{spec}}" if value is not None else f"{'n/a':>{width}}"
 
 
 def _report(source, exc: CosimError) -> int:

@@ -14,6 +14,8 @@ import math
 import sys
 import time
 
+from numba.core import event as numba_event
+
 STANDARD_DIAGNOSTICS = ("wheel_load_N", "sinkage_m", "slip")
 _STATE_COLUMNS = ("x_m", "y_m", "z_m", "vx_m_per_s", "vy_m_per_s", "vz_m_per_s", "spin_rad_per_s")
 _WRENCH_COLUMNS = ("force_x_N", "force_y_N", "force_z_N", "torque_x_Nm", "torque_y_Nm", "torque_z_Nm")
@@ -82,28 +84,82 @@ class CsvRecorder:
 
 
 class ProgressBar:
-    """A one-line progress display on stderr (redrawn on a terminal, every 10 % otherwise)."""
+    """A one-line progress display on stderr (redrawn on a terminal, every 10 % otherwise) with the wall time
+    so far and an estimate of the time left; says so when numba compiles kernels (the first run's pause)."""
 
-    def __init__(self, n_steps: int, end_time_s: float, stream=None, width: int = 30):
+    def __init__(self, n_steps: int, end_time_s: float, stream=None, width: int = 30, clock=time.perf_counter):
         self.n_steps, self.end_time_s = n_steps, end_time_s
         self.stream = stream or sys.stderr
         self.width = width
         self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
         self._next_percent = 0
-        self._start = time.perf_counter()
+        self._clock = clock
+        self._start = clock()
+        self._first = None  # (n, wall) after the first step: the estimate leaves out its set-up and compilation
+        self._drawn = False
+        self._compile_notice = _CompileNotice(self._say)
+
+    def _say(self, text: str) -> None:
+        """A line of its own, also in the middle of a terminal's progress line."""
+        self.stream.write(("\n" if self.tty and self._drawn else "") + text + "\n")
+        self.stream.flush()
+        self._drawn = False
 
     def on_step(self, n, t_s, states, results, master):
+        now = self._clock()
+        if self._first is None:
+            self._first = (n, now)
         percent = 100 * n // max(self.n_steps, 1)
         if percent < self._next_percent:
             return
         self._next_percent = percent + (1 if self.tty else 10)
         filled = self.width * percent // 100
-        elapsed = time.perf_counter() - self._start
-        line = f"[{'#' * filled}{'.' * (self.width - filled)}] {percent:3d}%  t={t_s:7.3f}/{self.end_time_s:g} s  wall {elapsed:6.1f} s"
+        line = (f"[{'#' * filled}{'.' * (self.width - filled)}] {percent:3d}%  t={t_s:7.3f}/{self.end_time_s:g} s  "
+                f"wall {now - self._start:6.1f} s  {self._eta(n, now)}")
         self.stream.write(("\r" + line) if self.tty else (line + "\n"))
         self.stream.flush()
+        self._drawn = True
+
+    def _eta(self, n: int, now: float) -> str:
+        first_n, first_wall = self._first
+        if n >= self.n_steps:
+            return "done    "
+        if n <= first_n:
+            return "ETA --  "
+        left_s = (now - first_wall) / (n - first_n) * (self.n_steps - n)
+        return f"ETA {_clock_text(left_s)}"
 
     def close(self, error):
+        self._compile_notice.stop()
         if self.tty:
             self.stream.write("\n")
             self.stream.flush()
+
+
+def _clock_text(seconds: float) -> str:
+    """12.3 -> '0:12', 3725 -> '1:02:05'."""
+    minutes, secs = divmod(int(round(seconds)), 60)
+    hours, minutes = divmod(minutes, 60)
+    return f"{hours}:{minutes:02d}:{secs:02d}" if hours else f"{minutes}:{secs:02d}"
+
+
+class _CompileNotice(numba_event.Listener):
+    """Listens to numba's compile events, which fire only when no cached machine code fits (numba's own
+    cache check), and says so once: otherwise the first run's pause of several seconds looks like a hang."""
+
+    MESSAGE = "compiling kernels (first run only) ..."
+
+    def __init__(self, say):
+        self._say, self._said = say, False
+        numba_event.register("numba:compile", self)
+
+    def on_start(self, event):
+        if not self._said:
+            self._said = True
+            self._say(self.MESSAGE)
+
+    def on_end(self, event):
+        pass
+
+    def stop(self):
+        numba_event.unregister("numba:compile", self)

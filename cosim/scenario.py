@@ -98,6 +98,34 @@ class _StepClock:
         pass
 
 
+class _ChassisMotion:
+    """The distance the chassis travelled (its path, sampled as the CSV rows are) and its latest speed;
+    nothing for masters without a chassis (the rig)."""
+
+    def __init__(self, n_steps: int, every_n_steps: int):
+        self.n_steps, self.every = n_steps, max(1, int(every_n_steps))
+        self.position_m, self.distance_m, self.speed_m_per_s = None, 0.0, None
+
+    def on_step(self, n, t_s, states, results, master):
+        if n % self.every and n != self.n_steps:
+            return
+        row = master.observe()
+        if "chassis.x_m" not in row:
+            return
+        position = (row["chassis.x_m"], row["chassis.y_m"], row["chassis.z_m"])
+        if self.position_m is not None:
+            self.distance_m += math.dist(self.position_m, position)
+        self.position_m, self.speed_m_per_s = position, row["chassis.speed_m_per_s"]
+
+    def summary(self) -> dict | None:
+        if self.position_m is None:
+            return None
+        return {"chassis_distance_m": self.distance_m, "chassis_final_speed_m_per_s": self.speed_m_per_s}
+
+    def close(self, error):
+        pass
+
+
 def _finite_or_null(value):
     """NaN/inf -> null, so summary.json is strict JSON (a slave without sinkage has no mean sinkage)."""
     if isinstance(value, float) and not math.isfinite(value):
@@ -178,9 +206,10 @@ def run_parts(parts: RunParts, out: Path, progress: bool = True, extra_observers
     recorder = CsvRecorder(out / "timeseries.csv", master.wheel_ids,
                            {s.wheel_id: s.diagnostic_names for s in slaves}, sim.n_steps, sim.record_every_steps)
     clock = _StepClock()
+    motion = _ChassisMotion(sim.n_steps, sim.record_every_steps)
     snapshots = TerrainSnapshots(terrain, out, sim.n_steps,
                                  int(round(parts.terrain_snapshot_every_s / sim.communication_step_s)), sim.t0_s)
-    observers = [clock, recorder, snapshots, *parts.observers, *extra_observers]
+    observers = [clock, recorder, motion, snapshots, *parts.observers, *extra_observers]
     if progress:
         observers.append(ProgressBar(sim.n_steps, sim.end_time_s))
     orchestrator = FixedStepOrchestrator(master, slaves, terrain, sim.communication_step_s, sim.n_steps,
@@ -214,6 +243,7 @@ def run_parts(parts: RunParts, out: Path, progress: bool = True, extra_observers
             "cpu_per_sim": stepped_cpu / steady_sim if steady_sim > 0 else None,
             "wheels": {wheel_id: {"contact": kind, **{f"mean_{k}": v for k, v in means[wheel_id].items()}}
                        for wheel_id, kind in parts.contacts.items()},
+            "motion": motion.summary(),
             "outputs": {"timeseries": "timeseries.csv", "log": "run.log", "terrain": snapshots.files},
             "terrain": {"shape": list(terrain.shape), "spacing_m": terrain.spacing_m,
                         "memory_bytes": terrain.memory_bytes, "volume_change_m3": terrain.volume_m3() - initial_volume},
