@@ -134,21 +134,31 @@ def _export_fmu(args) -> int:
         return 2
     try:
         print(export_fmu(args.contact, Path(args.out)))
-    except ImportError as exc:
+    except ImportError as exc:  # a set-up problem, like a missing compiler
         print(f"error: export needs pythonfmu (pip install pythonfmu): {exc}", file=sys.stderr)
-        return 3
+        return 2
     return 0
 
 
 def _build_fmus(args) -> int:
-    from .fmu_build import FmuBuildError, build_all
+    from .fmu_build import CompilerNotFound, FmuBuildError, build_all
 
     try:
         for path in build_all(Path(args.out)):
             print(path)
-    except FmuBuildError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 3
+    except FmuBuildError as exc:  # no compiler is a set-up problem (2); a failed compilation is 3
+        print(f"error: build-fmus: {exc}", file=sys.stderr)
+        return 2 if isinstance(exc, CompilerNotFound) else 3
+    return 0
+
+
+def _info(args) -> int:
+    from .fmu import describe_fmu
+
+    try:
+        print(describe_fmu(args.fmu))
+    except CosimError as exc:
+        return _report(args.fmu, exc)
     return 0
 
 
@@ -247,12 +257,14 @@ def _parser() -> argparse.ArgumentParser:
     export = commands.add_parser("export-fmu", help="export a native contact slave as an FMI 2.0 FMU (pythonfmu)")
     export.add_argument("contact", help="penalty, bekker or rigid")
     export.add_argument("--out", default="fmus/build", help="output directory (default: fmus/build)")
+    info = commands.add_parser("info", help="show an FMU's interface: FMI version, capabilities, variables")
+    info.add_argument("fmu")
     return parser
 
 
 # one function per command; each returns the exit code
 COMMANDS = {"run": _run, "validate": _validate, "rig": _rig, "validation": _validation, "experiment": _experiment,
-            "build-fmus": _build_fmus, "export-fmu": _export_fmu}
+            "build-fmus": _build_fmus, "export-fmu": _export_fmu, "info": _info}
 
 
 def main(argv=None) -> int:

@@ -8,28 +8,36 @@ fmpy is the FMI layer; this module maps the contract onto the FMU's variables as
   (resolved in the wheel body frame, as Modelica's ``frame_a.R.w``); optional extras the orchestrator
   offers: ``terrain_point`` (3, m) and ``terrain_normal`` (3) of the contact plane under the wheel
   (the same plane the native single-point tiers use, cosim.terrain.wheel_contact), ``terrain_height``
-  (1, m, below the centre) and ``soil`` (contract soil field -> variable name).
+  (1, m, below the centre) and ``soil`` (contract soil field -> variable name: an input, set every step,
+  or a parameter, set before initialisation; converted to the variable's declared unit, e.g. the friction
+  angle to rad).
 * ``outputs`` (read after ``doStep``): ``force`` (3, N) and ``torque`` (3, N m, about the wheel centre),
   each with ``frame: world | wheel`` and ``sign: on_wheel | cut`` (``cut``: a Modelica cut force at
   frame_a, what the wheel exerts on the FMU, i.e. minus the force on the wheel).
-* ``diagnostics``: contract diagnostic name -> FMU output (e.g. ``sinkage_m: sinkage``) and ``record``:
-  further FMU outputs recorded as ``fmu.<name>``.
+* ``diagnostics``: contract diagnostic name -> FMU output (e.g. ``sinkage_m: sinkage``; the unit follows
+  from the name's suffix) and ``record``: further FMU outputs recorded as ``fmu.<name>``; Boolean outputs
+  are recorded as 0/1.
 * ``parameters`` and ``start_values``: name -> value, set before initialisation.
 
 Time semantics: inputs are the state at t_n; after ``doStep(t_n, h)`` the outputs are held over
 [t_n, t_n+1). Model Exchange FMUs are rejected (by choice: a contact model's stiff dynamics belong to its
 own solver; export it as co-simulation). Units declared in the modelDescription are checked against
-the contract's. Errors name the FMU, the call or variable and the simulation time; the FMU's log goes
-to the ``cosim.fmu`` logger (the run's ``run.log``).
+the contract's; each FMU variable fills one contract slot; array variables are refused. Errors name the
+FMU, the call or variable, the simulation time and the FMU's own last error message; the FMU's log goes
+to the ``cosim.fmu`` logger (the run's ``run.log``) at the level of its status, under its wheel.
 """
 from __future__ import annotations
 
+import itertools
 import logging
 import math
+import os
 import shutil
 import zipfile
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from xml.etree import ElementTree
 
 import numpy as np
 
@@ -41,16 +49,28 @@ from .terrain import wheel_contact
 
 LOG = logging.getLogger("cosim.fmu")
 
+_TORQUE_UNITS = ("N.m", "N*m", "Nm", "N·m")
+_DIMENSIONLESS = ("1", "")
 # expected unit per contract quantity (the first spelling is the one error messages name)
-_UNITS = {"position": ("m",), "rotation": ("1", ""), "velocity": ("m/s",), "angular_velocity": ("rad/s", "1/s"),
-          "terrain_point": ("m",), "terrain_normal": ("1", ""), "terrain_height": ("m",),
-          "force": ("N",), "torque": ("N.m", "N*m", "Nm", "N·m")}
+_UNITS = {"position": ("m",), "rotation": _DIMENSIONLESS, "velocity": ("m/s",), "angular_velocity": ("rad/s", "1/s"),
+          "terrain_point": ("m",), "terrain_normal": _DIMENSIONLESS, "terrain_height": ("m",),
+          "force": ("N",), "torque": _TORQUE_UNITS}
 _SIZES = {"position": 3, "rotation": 9, "velocity": 3, "angular_velocity": 3, "terrain_point": 3,
           "terrain_normal": 3, "terrain_height": 1, "force": 3, "torque": 3}
-_SOIL_UNITS = {"k_c_N_per_m_n1": None, "k_phi_N_per_m_n2": None, "n": ("1", ""), "cohesion_Pa": ("Pa", "N/m2"),
-               "friction_angle_deg": ("deg",), "shear_modulus_K_m": ("m",), "density_kg_per_m3": ("kg/m3",)}
+# a diagnostic's unit follows from its name's suffix (longest first: `_m_per_s` before `_s`); no suffix: 1
+_DIAGNOSTIC_UNITS = (("_rad_per_s", ("rad/s", "1/s")), ("_m_per_s", ("m/s",)), ("_N_per_m", ("N/m",)),
+                     ("_Nm", _TORQUE_UNITS), ("_m2", ("m2",)), ("_m3", ("m3",)), ("_rad", ("rad",)),
+                     ("_deg", ("deg",)), ("_Pa", ("Pa", "N/m2")), ("_kg", ("kg",)), ("_N", ("N",)), ("_m", ("m",)),
+                     ("_s", ("s",)))
+# soil field -> {FMU unit: factor from the contract's value}; None: any unit (the Bekker moduli's depends on n)
+_SOIL_UNITS = {"k_c_N_per_m_n1": None, "k_phi_N_per_m_n2": None, "n": {"1": 1.0, "": 1.0},
+               "cohesion_Pa": {"Pa": 1.0, "N/m2": 1.0, "kPa": 1e-3},
+               "friction_angle_deg": {"deg": 1.0, "rad": math.pi / 180.0},
+               "shear_modulus_K_m": {"m": 1.0, "mm": 1e3}, "density_kg_per_m3": {"kg/m3": 1.0}}
 _FRAME_CHOICES = {"position": ("world",), "velocity": ("world", "wheel"), "angular_velocity": ("world", "wheel"),
                   "force": ("world", "wheel"), "torque": ("world", "wheel")}
+_REAL, _REAL_OR_BOOLEAN = ("Real", "Float64"), ("Real", "Float64", "Boolean")
+_SETTABLE = ("parameter", "input")
 
 
 @dataclass(frozen=True)
@@ -62,20 +82,80 @@ class Mapping:
 
 
 @dataclass(frozen=True)
+class SoilMapping:
+    """A soil field fed to an FMU input (every step) or parameter (before initialisation)."""
+
+    field: str
+    variable: str
+    factor: float  # FMU value = factor * contract value (its declared unit)
+    causality: str
+
+
+@dataclass(frozen=True)
 class FmuConfig:
     """A checked FMU slave configuration (from YAML ``contact: {type: fmu, ...}``)."""
 
     path: str
     inputs: tuple[Mapping, ...]
     outputs: tuple[Mapping, ...]
-    soil_inputs: tuple[tuple[str, str], ...] = ()
+    soil: tuple[SoilMapping, ...] = ()
     parameters: tuple[tuple[str, float], ...] = ()
     diagnostics: tuple[tuple[str, str], ...] = ()
     record: tuple[str, ...] = ()
+    booleans: frozenset[str] = frozenset()  # the Boolean outputs among diagnostics and record (read as 0/1)
 
     @classmethod
     def from_config(cls, section, base_dir: Path) -> "FmuConfig":
         return read_fmu_config(section, base_dir)
+
+
+def diagnostic_units(name: str) -> tuple[str, ...]:
+    """The units a diagnostic called ``name`` may have, from its suffix (``wheel_load_N``: N)."""
+    return next((units for suffix, units in _DIAGNOSTIC_UNITS if name.endswith(suffix)), _DIMENSIONLESS)
+
+
+@contextmanager
+def working_directory_kept():
+    """fmpy changes into the FMU's binary folder to load it and stays there when loading fails."""
+    cwd = os.getcwd()
+    try:
+        yield
+    finally:
+        os.chdir(cwd)
+
+
+def _under_build_folder(path: Path) -> bool:
+    parent = path.resolve().parent
+    return parent.name == "build" and parent.parent.name == "fmus"
+
+
+def _fmi_version(path: Path, where: str) -> str:
+    try:
+        with zipfile.ZipFile(path) as archive:
+            root = ElementTree.fromstring(archive.read("modelDescription.xml"))
+    except (KeyError, ElementTree.ParseError, zipfile.BadZipFile) as exc:
+        raise ConfigError(where, f"{path.name}: cannot read modelDescription.xml: {exc}") from None
+    return root.get("fmiVersion", "")
+
+
+def read_description(path: Path, where: str = ""):
+    """The checked modelDescription of an FMU file (fmpy's), or a ConfigError at ``where``."""
+    from fmpy.model_description import read_model_description
+
+    path = Path(path)
+    if not path.is_file():
+        hint = "; build it with `cosim build-fmus`" if _under_build_folder(path) else ""
+        raise ConfigError(where, f"FMU file not found: {path}{hint}")
+    if not zipfile.is_zipfile(path):
+        raise ConfigError(where, f"{path.name} is not an FMU (not a zip archive)")
+    version = _fmi_version(path, where)
+    if version != "2.0" and not version.startswith("3."):
+        raise ConfigError(where, f"{path.name}: FMI {version or '(no fmiVersion)'} is not supported "
+                                 f"(FMI 2.0 or 3.0 co-simulation)")
+    try:
+        return read_model_description(str(path), validate=False)
+    except Exception as exc:  # fmpy raises several kinds for a broken modelDescription
+        raise ConfigError(where, f"{path.name}: cannot read modelDescription.xml: {exc}") from None
 
 
 def _names(section, key, size):
@@ -106,87 +186,152 @@ def _read_mapping(parent, quantity):
     return Mapping(quantity, names, "world", default_option)
 
 
-def read_fmu_config(section, base_dir: Path) -> FmuConfig:
-    from fmpy.model_description import read_model_description
+class _Variables:
+    """The FMU's variables, checked as they are mapped; each may fill one contract slot only."""
 
+    def __init__(self, fmu_name: str, description):
+        self.fmu_name = fmu_name
+        self.by_name = {v.name: v for v in description.modelVariables}
+        self.slots: dict[str, str] = {}
+
+    def claim(self, name, where, causalities=None, units=None, types=_REAL, slot=""):
+        """The variable ``name`` for the slot at YAML key ``where`` (``slot`` names it in unit errors),
+        after checking that it fits; ``causalities``/``units`` None: any."""
+        variable = self.by_name.get(name)
+        if variable is None:
+            raise ConfigError(where, f"FMU {self.fmu_name} has no variable {name!r}")
+        if name in self.slots:
+            raise ConfigError(where, f"{name!r} of {self.fmu_name} is already mapped at {self.slots[name]}; "
+                                     f"an FMU variable can fill one contract slot only")
+        if causalities is not None and variable.causality not in causalities:
+            raise ConfigError(where, f"{name!r} of {self.fmu_name} has causality {variable.causality!r}; "
+                                     f"expected {' or '.join(repr(c) for c in causalities)}")
+        if getattr(variable, "dimensions", None):
+            raise ConfigError(where, f"{name!r} of {self.fmu_name} is an array ({len(variable.dimensions)} "
+                                     f"dimension(s)); map its scalar elements, or a scalar variable")
+        if variable.type not in types:
+            raise ConfigError(where, f"{name!r} of {self.fmu_name} is {variable.type}; expected "
+                                     f"{'/'.join(types)}")
+        unit = self.unit(variable)
+        if variable.type != "Boolean" and unit is not None and units is not None and unit not in units:
+            raise ConfigError(where, f"{name!r} of {self.fmu_name} has unit {unit!r}; {slot} is in "
+                                     f"{' or '.join(repr(u) for u in units if u)}")
+        self.slots[name] = where
+        return variable
+
+    @staticmethod
+    def unit(variable):
+        declared = getattr(variable, "declaredType", None)
+        return variable.unit if variable.unit is not None else getattr(declared, "unit", None)
+
+    def claim_mapping(self, mapping: Mapping, where: str, causality: str):
+        for i, name in enumerate(mapping.variables):
+            self.claim(name, f"{where}[{i}]" if len(mapping.variables) > 1 else where, (causality,),
+                       _UNITS[mapping.quantity], slot=f"the contract's {mapping.quantity}")
+
+
+def read_fmu_config(section, base_dir: Path) -> FmuConfig:
     raw_path = section.string("path")
     path = Path(raw_path) if Path(raw_path).is_absolute() else Path(base_dir) / raw_path
     where = section.key_path("path")
-    if not path.is_file():
-        raise ConfigError(where, f"FMU file not found: {path}")
-    if not zipfile.is_zipfile(path):
-        raise ConfigError(where, f"{path.name} is not an FMU (not a zip archive)")
-    try:
-        description = read_model_description(str(path), validate=False)
-    except Exception as exc:  # fmpy raises several kinds for a broken modelDescription
-        raise ConfigError(where, f"{path.name}: cannot read modelDescription.xml: {exc}") from None
+    description = read_description(path, where)
     if description.coSimulation is None:
         kinds = "Model Exchange" if description.modelExchange is not None else "no interface"
         raise ConfigError(where, f"{path.name} offers {kinds} only; co-simulation is required (Model Exchange "
                                  f"FMUs are not supported: export the contact model as a co-simulation FMU)")
     _check_binary(path, description, where)
-    variables = {v.name: v for v in description.modelVariables}
+    variables = _Variables(path.name, description)
+    inputs, soil = _read_inputs(section.section("inputs", required=True), variables)
+    outputs = _read_outputs(section.section("outputs", required=True), variables)
+    parameters = _read_parameters(section, variables)
+    diagnostics, record, booleans = _read_diagnostics(section, variables)
+    section.done()
+    return FmuConfig(str(path), inputs, outputs, soil, parameters, diagnostics, record, booleans)
 
-    inputs_section = section.section("inputs", required=True)
+
+def _read_inputs(inputs_section, variables):
     inputs = []
     for quantity in ("position", "rotation", "velocity", "angular_velocity", "terrain_point", "terrain_normal",
                      "terrain_height"):
         if inputs_section.has(quantity) or quantity in ("position", "rotation", "velocity", "angular_velocity"):
             mapping = _read_mapping(inputs_section, quantity)
-            _check_variables(path.name, variables, mapping, inputs_section.key_path(quantity), "input")
+            variables.claim_mapping(mapping, inputs_section.key_path(quantity), "input")
             inputs.append(mapping)
-    soil_inputs = []
+    soil = []
     if inputs_section.has("soil"):
-        soil = inputs_section.section("soil")
-        for key in list(soil.data):
-            if key not in _SOIL_UNITS:
-                raise ConfigError(soil.key_path(key), f"unknown soil field; known: {', '.join(_SOIL_UNITS)}")
-            name = soil.string(key)
-            mapping = Mapping("soil", (name,))
-            _check_variables(path.name, variables, mapping, soil.key_path(key), "input", _SOIL_UNITS[key])
-            soil_inputs.append((key, name))
-        soil.done()
+        section = inputs_section.section("soil")
+        for field in list(section.data):
+            if field not in _SOIL_UNITS:
+                raise ConfigError(section.key_path(field), f"unknown soil field; known: {', '.join(_SOIL_UNITS)}")
+            soil.append(_read_soil(section, field, variables))
+        section.done()
     inputs_section.done()
+    return tuple(inputs), tuple(soil)
 
-    outputs_section = section.section("outputs", required=True)
+
+def _read_soil(section, field, variables):
+    """A soil field to an FMU input or parameter, converted to the variable's declared unit."""
+    name, where, factors = section.string(field), section.key_path(field), _SOIL_UNITS[field]
+    variable = variables.claim(name, where, _SETTABLE, None if factors is None else tuple(factors),
+                               slot=f"soil field {field!r} (converted)")
+    if variable.variability == "constant":
+        raise ConfigError(where, f"{name!r} of {variables.fmu_name} is a constant: it cannot be set")
+    unit = variables.unit(variable)
+    factor = 1.0 if factors is None or unit is None else factors[unit]
+    return SoilMapping(field, name, factor, variable.causality)
+
+
+def _read_outputs(outputs_section, variables):
     outputs = []
     for quantity in ("force", "torque"):
         mapping = _read_mapping(outputs_section, quantity)
-        _check_variables(path.name, variables, mapping, outputs_section.key_path(quantity), "output")
+        variables.claim_mapping(mapping, outputs_section.key_path(quantity), "output")
         outputs.append(mapping)
     outputs_section.done()
+    return tuple(outputs)
 
+
+def _read_parameters(section, variables):
     parameters = []
     for key in ("parameters", "start_values"):
         values = section.section(key)
         for name in list(values.data):
-            value = values.raw(name)
+            value, where = values.raw(name), values.key_path(name)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ConfigError(values.key_path(name), f"expected a number, got {value!r}")
-            if name not in variables:
-                raise ConfigError(values.key_path(name), f"FMU {path.name} has no variable {name!r}")
-            if variables[name].causality == "output" or variables[name].variability == "constant":
-                raise ConfigError(values.key_path(name), f"{name!r} of {path.name} is {variables[name].causality} "
-                                                         f"{variables[name].variability}: it cannot be set")
+                raise ConfigError(where, f"expected a number, got {value!r}")
+            variable = variables.by_name.get(name)
+            if variable is not None and (variable.causality == "output" or variable.variability == "constant"):
+                raise ConfigError(where, f"{name!r} of {variables.fmu_name} is {variable.causality} "
+                                         f"{variable.variability}: it cannot be set")
+            variables.claim(name, where)
             parameters.append((name, float(value)))
         values.done()
+    return tuple(parameters)
 
-    diagnostics = []
+
+def _read_diagnostics(section, variables):
+    """Contract diagnostics (unit from the name's suffix) and further recorded outputs; Booleans as 0/1."""
+    diagnostics, booleans = [], set()
     diag = section.section("diagnostics")
     for key in list(diag.data):
-        name = diag.string(key)
-        _check_variables(path.name, variables, Mapping("diagnostic", (name,)), diag.key_path(key), "output")
+        name, units = diag.string(key), diagnostic_units(key)
+        variable = variables.claim(name, diag.key_path(key), ("output",), units, _REAL_OR_BOOLEAN,
+                                   slot=f"diagnostic {key!r}")
+        if variable.type == "Boolean":
+            if units != _DIMENSIONLESS:
+                raise ConfigError(diag.key_path(key), f"{name!r} of {variables.fmu_name} is a Boolean; "
+                                                      f"{key!r} is in {units[0]!r}")
+            booleans.add(name)
         diagnostics.append((key, name))
     diag.done()
     record = section.raw("record", [])
     if not isinstance(record, list) or not all(isinstance(r, str) for r in record):
         raise ConfigError(section.key_path("record"), f"expected a list of FMU output names, got {record!r}")
     for i, name in enumerate(record):
-        _check_variables(path.name, variables, Mapping("record", (name,)), f"{section.key_path('record')}[{i}]",
-                         "output")
-    section.done()
-    return FmuConfig(str(path), tuple(inputs), tuple(outputs), tuple(soil_inputs), tuple(parameters),
-                     tuple(diagnostics), tuple(record))
+        variable = variables.claim(name, f"{section.key_path('record')}[{i}]", ("output",), None, _REAL_OR_BOOLEAN)
+        if variable.type == "Boolean":
+            booleans.add(name)
+    return tuple(diagnostics), tuple(record), frozenset(booleans)
 
 
 def _check_binary(path: Path, description, where):
@@ -203,26 +348,39 @@ def _check_binary(path: Path, description, where):
                                  f"{', '.join(present) or 'no binaries'}")
 
 
-def _check_variables(fmu_name, variables, mapping, where, causality, units=None):
-    expected_units = _UNITS.get(mapping.quantity) if units is None else units
-    for i, name in enumerate(mapping.variables):
-        here = f"{where}[{i}]" if len(mapping.variables) > 1 else where
-        variable = variables.get(name)
-        if variable is None:
-            raise ConfigError(here, f"FMU {fmu_name} has no variable {name!r}")
-        if variable.causality != causality:
-            raise ConfigError(here, f"{name!r} of {fmu_name} has causality {variable.causality!r}; "
-                                    f"expected {causality!r}")
-        if variable.type not in ("Real", "Float64"):
-            raise ConfigError(here, f"{name!r} of {fmu_name} is {variable.type}; expected a Real/Float64")
-        declared = getattr(variable, "declaredType", None)
-        unit = variable.unit if variable.unit is not None else getattr(declared, "unit", None)
-        if unit is not None and expected_units is not None and unit not in expected_units:
-            raise ConfigError(here, f"{name!r} of {fmu_name} has unit {unit!r}; the contract's "
-                                    f"{mapping.quantity} is in {expected_units[0]!r}")
-
-
 # -- the slave -------------------------------------------------------------------------------------
+# fmpy keeps one FMI 2.0 logger per process (its native proxy formats the variadic message), so every
+# instance gets the same callback and its componentEnvironment (a key in this table) names the instance.
+_INSTANCES: dict[int, "FmuSlave"] = {}
+_INSTANCE_KEYS = itertools.count(1)
+_LOG_LEVELS = {0: logging.INFO, 1: logging.WARNING, 2: logging.ERROR, 3: logging.ERROR, 4: logging.ERROR}
+_DISCARD = 2  # FMI status from which on a message explains a failure
+
+
+def _route_fmi2_message(environment, instance_name, status, category, message):
+    slave = _INSTANCES.get(environment)
+    if slave is not None:
+        slave.log_message(status, category, message)
+    else:
+        LOG.log(_LOG_LEVELS.get(status, logging.INFO), "FMU instance %s: %s", instance_name, message)
+
+
+_FMI2_LOGGER = None
+
+
+def _fmi2_logger():
+    global _FMI2_LOGGER
+    if _FMI2_LOGGER is None:
+        from fmpy.fmi2 import fmi2CallbackLoggerTYPE
+
+        _FMI2_LOGGER = fmi2CallbackLoggerTYPE(_route_fmi2_message)
+    return _FMI2_LOGGER
+
+
+def _text(value) -> str:
+    return value.decode("utf-8", "replace") if isinstance(value, bytes) else str(value)
+
+
 class FmuSlave(ContactSlave):
     """Runs one FMU instance per wheel."""
 
@@ -233,6 +391,9 @@ class FmuSlave(ContactSlave):
         self.fmu = None
         self.unzipped = None
         self.time_s = 0.0
+        self.key = next(_INSTANCE_KEYS)
+        self.failure_reason = None  # the FMU's last error message
+        self.initialised = False  # only an initialised instance that never failed may be terminated
 
     # -- lifecycle ---------------------------------------------------------------------------------
     def setup(self, wheel, terrain):
@@ -242,69 +403,84 @@ class FmuSlave(ContactSlave):
         super().setup(wheel, terrain)
         description = read_model_description(self.config.path, validate=False)
         self.description = description
-        refs = {v.name: v.valueReference for v in description.modelVariables}
-        self.unzipped = extract(self.config.path)
+        self.fmi2 = description.fmiVersion.startswith("2")
+        _INSTANCES[self.key] = self
+        with working_directory_kept():
+            self.unzipped = extract(self.config.path)
         common = dict(guid=description.guid, unzipDirectory=self.unzipped,
-                      modelIdentifier=description.coSimulation.modelIdentifier,
-                      instanceName=f"{wheel.wheel_id}")
+                      modelIdentifier=description.coSimulation.modelIdentifier, instanceName=f"{wheel.wheel_id}")
+        self.phase = "loading its binary"
         try:
-            if description.fmiVersion.startswith("2"):
-                self._instantiate_fmi2(common)
-            else:
-                self._instantiate_fmi3(common)
+            with working_directory_kept():
+                self._instantiate_fmi2(common) if self.fmi2 else self._instantiate_fmi3(common)
         except Exception as exc:
             self._release()
-            raise SimulationError(f"FMU {self.name} of wheel {wheel.wheel_id!r}: instantiation failed: {exc}") from None
-        by_quantity = {m.quantity: m for m in self.config.inputs}
-        self.inputs = by_quantity
-        input_refs = [refs[n] for m in self.config.inputs for n in m.variables] + \
-                     [refs[n] for _, n in self.config.soil_inputs]
-        self.soil_values = [float(getattr(terrain.soil, key)) for key, _ in self.config.soil_inputs]
-        self.outputs = {m.quantity: m for m in self.config.outputs}
-        output_refs = [refs[n] for m in self.config.outputs for n in m.variables] + \
-                      [refs[n] for _, n in self.config.diagnostics] + [refs[n] for n in self.config.record]
-        self.output_names = [n for m in self.config.outputs for n in m.variables] + \
-                            [n for _, n in self.config.diagnostics] + list(self.config.record)
-        self.parameter_refs = [refs[n] for n, _ in self.config.parameters]
-        self.parameter_values = [v for _, v in self.config.parameters]
-        self._bind_calls(input_refs, output_refs)
+            raise SimulationError(f"FMU {self.name} of wheel {wheel.wheel_id!r}: {self.phase} failed: "
+                                  f"{self.failure_reason or exc}") from None
+        self._bind(description, terrain)
+
+    def _bind(self, description, terrain):
+        refs = {v.name: v.valueReference for v in description.modelVariables}
+        config, booleans = self.config, self.config.booleans
+        self.inputs = {m.quantity: m for m in config.inputs}
+        self.outputs = {m.quantity: m for m in config.outputs}
+        soil = [(refs[s.variable], s.factor * float(getattr(terrain.soil, s.field)), s.causality) for s in config.soil]
+        input_refs = [refs[n] for m in config.inputs for n in m.variables] + [r for r, _, c in soil if c == "input"]
+        self.soil_values = [v for _, v, c in soil if c == "input"]
+        self.parameter_refs = [refs[n] for n, _ in config.parameters] + [r for r, _, c in soil if c == "parameter"]
+        self.parameter_values = [v for _, v in config.parameters] + [v for _, v, c in soil if c == "parameter"]
+        diagnostic_outputs = [n for _, n in config.diagnostics] + list(config.record)
+        reals = [n for m in config.outputs for n in m.variables] + [n for n in diagnostic_outputs if n not in booleans]
+        bools = [n for n in diagnostic_outputs if n in booleans]
+        self.output_names = reals + bools
+        position = {n: i for i, n in enumerate(self.output_names)}
+        self.diagnostic_index = [position[n] for n in diagnostic_outputs]
+        self._bind_calls(input_refs, [refs[n] for n in reals], [refs[n] for n in bools])
 
     def _instantiate_fmi2(self, common):
-        from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, defaultCallbacks
         from ctypes import byref
 
+        from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions
         from fmpy.logging import addLoggerProxy
 
         callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(self._log_fmi2)
+        callbacks.logger = _fmi2_logger()
         callbacks.allocateMemory = defaultCallbacks.allocateMemory
         callbacks.freeMemory = defaultCallbacks.freeMemory
+        callbacks.componentEnvironment = self.key
         addLoggerProxy(byref(callbacks))
         self._callbacks = callbacks  # kept alive while the FMU may call it
         self.fmu = FMU2Slave(**common)
+        self.phase = "fmi2Instantiate"
         self.fmu.instantiate(callbacks=callbacks, loggingOn=LOG.isEnabledFor(logging.DEBUG))
-        self._set, self._get = self.fmu.setReal, self.fmu.getReal  # set-up only (parameters)
-        self._call_names = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")
+        self._set = self.fmu.setReal  # set-up only (parameters)
+        self._call_names = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal", "fmi2GetBoolean")
 
     def _instantiate_fmi3(self, common):
         from fmpy.fmi3 import FMU3Slave
 
         self.fmu = FMU3Slave(**common)
+        self.phase = "fmi3InstantiateCoSimulation"
+        # fmpy makes one FMI 3.0 callback per instance (no proxy): a bound method names this instance
         self.fmu.instantiate(logMessage=self._log_fmi3, loggingOn=LOG.isEnabledFor(logging.DEBUG))
-        self._set, self._get = self.fmu.setFloat64, self.fmu.getFloat64  # set-up only (parameters)
-        self._call_names = ("fmi3SetFloat64", "fmi3DoStep", "fmi3GetFloat64")
+        self._set = self.fmu.setFloat64  # set-up only (parameters)
+        self._call_names = ("fmi3SetFloat64", "fmi3DoStep", "fmi3GetFloat64", "fmi3GetBoolean")
 
-    def _bind_calls(self, input_refs, output_refs):
+    def _bind_calls(self, input_refs, real_refs, boolean_refs):
         """Per-step calls on preallocated ctypes buffers: fmpy's setReal/getReal build new arrays on
         every call, which alone cost more than the 20 us per wheel and step this adapter may add."""
         from ctypes import byref, c_double, c_uint32
 
         fmu, component = self.fmu, self.fmu.component
-        n_in, n_out = len(input_refs), len(output_refs)
-        vr_in, vr_out = (c_uint32 * n_in)(*input_refs), (c_uint32 * n_out)(*output_refs)
+        n_in, n_out, n_bool = len(input_refs), len(real_refs), len(boolean_refs)
+        vr_in, vr_out, vr_bool = (c_uint32 * n_in)(*input_refs), (c_uint32 * n_out)(*real_refs), \
+            (c_uint32 * n_bool)(*boolean_refs)
         self._in_values, out_values = (c_double * n_in)(), (c_double * n_out)()
-        if self.description.fmiVersion.startswith("2"):
-            set_real, do_step, get_real = fmu.fmi2SetReal, fmu.fmi2DoStep, fmu.fmi2GetReal
+        if self.fmi2:
+            from fmpy.fmi2 import fmi2Boolean
+
+            set_real, do_step, get_real, get_bool = fmu.fmi2SetReal, fmu.fmi2DoStep, fmu.fmi2GetReal, fmu.fmi2GetBoolean
+            bool_values = (fmi2Boolean * n_bool)()
 
             def exchange(t, h):
                 set_real(component, vr_in, n_in, self._in_values)
@@ -313,10 +489,16 @@ class FmuSlave(ContactSlave):
                 self._call = 2
                 get_real(component, vr_out, n_out, out_values)
                 return out_values[:]
+
+            def read_booleans():
+                get_bool(component, vr_bool, n_bool, bool_values)
+                return [float(bool(b)) for b in bool_values]
         else:
             from fmpy.fmi3 import fmi3Boolean, fmi3Float64
 
             set_float, do_step, get_float = fmu.fmi3SetFloat64, fmu.fmi3DoStep, fmu.fmi3GetFloat64
+            get_bool = fmu.fmi3GetBoolean
+            bool_values = (fmi3Boolean * n_bool)()
             flags = [fmi3Boolean() for _ in range(3)]
             last = fmi3Float64()
 
@@ -330,52 +512,75 @@ class FmuSlave(ContactSlave):
                 self._call = 2
                 get_float(component, vr_out, n_out, out_values, n_out)
                 return out_values[:]
+
+            def read_booleans():
+                get_bool(component, vr_bool, n_bool, bool_values, n_bool)
+                return [float(b) for b in bool_values]
         self._exchange = exchange
+        if n_bool:
+            def exchange_with_booleans(t, h):
+                values = exchange(t, h)
+                self._call = 3
+                return values + read_booleans()
+            self._exchange = exchange_with_booleans
 
-    def _log_fmi2(self, env, instance, status, category, message):
-        self._log(status, category, message)
+    def _log_fmi3(self, environment, status, category, message):
+        self.log_message(status, category, message)
 
-    def _log_fmi3(self, env, status, category, message):
-        self._log(status, category, message)
-
-    def _log(self, status, category, message):
-        level = logging.INFO if status <= 1 else logging.WARNING if status == 2 else logging.ERROR
-        text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
-        cat = category.decode() if isinstance(category, bytes) else category
-        LOG.log(level, "FMU %s (wheel %s) [%s] t=%.6g s: %s", self.name, self.wheel.wheel_id, cat, self.time_s, text)
+    def log_message(self, status, category, message):
+        """An FMU log message into the run's log, at the level of its status, under this wheel."""
+        text = _text(message)
+        if status >= _DISCARD:
+            self.failure_reason = text
+        wheel = self.wheel.wheel_id if getattr(self, "wheel", None) else "?"
+        LOG.log(_LOG_LEVELS.get(status, logging.INFO), "FMU %s (wheel %s) [%s] t=%.6g s: %s", self.name, wheel,
+                _text(category), self.time_s, text)
 
     def start(self, t0_s):
         self.time_s = t0_s
         try:
             if self.parameter_refs:
+                self.phase = self._call_names[0]
                 self._set(self.parameter_refs, self.parameter_values)
-            if self.description.fmiVersion.startswith("2"):
+            if self.fmi2:
+                self.phase = "fmi2SetupExperiment"
                 self.fmu.setupExperiment(startTime=t0_s)
+                self.phase = "fmi2EnterInitializationMode"
                 self.fmu.enterInitializationMode()
+                self.phase = "fmi2ExitInitializationMode"
                 self.fmu.exitInitializationMode()
             else:
+                self.phase = "fmi3EnterInitializationMode"
                 self.fmu.enterInitializationMode(startTime=t0_s)
+                self.phase = "fmi3ExitInitializationMode"
                 self.fmu.exitInitializationMode()
         except Exception as exc:
-            raise SimulationError(f"FMU {self.name} of wheel {self.wheel.wheel_id!r}: initialisation failed at "
-                                  f"t={t0_s:.6g} s: {exc}") from None
+            raise SimulationError(f"FMU {self.name} of wheel {self.wheel.wheel_id!r}: initialisation failed in "
+                                  f"{self.phase} at t={t0_s:.6g} s: {self.failure_reason or exc}") from None
+        self.initialised = True
 
     def end(self):
-        if self.fmu is not None:
+        if self.fmu is not None and self.initialised:
             try:
                 self.fmu.terminate()
-            except Exception:  # already failed: freeing it is all that is left to do
-                pass
+            except Exception as exc:  # freeing it is all that is left to do
+                LOG.warning("FMU %s (wheel %s): terminate failed: %s", self.name, self.wheel.wheel_id, exc)
         self._release()
 
     def _release(self):
         if self.fmu is not None:
             try:
-                self.fmu.freeInstance()
-            except Exception:
-                pass
+                with working_directory_kept():
+                    if self.fmu.component:
+                        self.fmu.freeInstance()
+                    else:  # instantiation failed: there is no instance, only the loaded library
+                        self.fmu.freeLibrary()
+            except Exception as exc:
+                LOG.warning("FMU %s: freeing it failed: %s", self.name, exc)
             self.fmu = None
-        if self.unzipped:
+        self.initialised = False
+        _INSTANCES.pop(self.key, None)
+        if self.unzipped:  # only now: the instance may use its extracted files until freed
             shutil.rmtree(self.unzipped, ignore_errors=True)
             self.unzipped = None
 
@@ -419,17 +624,20 @@ class FmuSlave(ContactSlave):
             self._in_values[:] = self._input_values(state)
             values = self._exchange(t_s, step_s)
         except SimulationError:
+            self.initialised = False
             raise
         except Exception as exc:
+            self.initialised = False  # a failed instance may only be freed
             raise SimulationError(f"FMU {self.name} of wheel {self.wheel.wheel_id!r}: {self._call_names[self._call]} "
-                                  f"failed at t={t_s:.6g} s: {exc}") from None
+                                  f"failed at t={t_s:.6g} s: {self.failure_reason or exc}") from None
         if not math.isfinite(sum(values)):
             bad = next(n for n, v in zip(self.output_names, values) if not math.isfinite(v))
             raise SimulationError(f"FMU {self.name} of wheel {self.wheel.wheel_id!r}: output {bad!r} is not finite "
                                   f"after {self._call_names[1]} at t={t_s:.6g} s")
         force = self._to_world(np.array(values[0:3]), self.outputs["force"], state)
         torque = self._to_world(np.array(values[3:6]), self.outputs["torque"], state)
-        return StepResult(Wrench(force, torque), dict(zip(self.diagnostic_names, values[6:])))
+        return StepResult(Wrench(force, torque),
+                          dict(zip(self.diagnostic_names, [values[i] for i in self.diagnostic_index])))
 
     @staticmethod
     def _to_world(vector, mapping, state):
@@ -437,3 +645,46 @@ class FmuSlave(ContactSlave):
             vector = state.rotation @ vector
         return -vector if mapping.option == "cut" else vector
 
+
+
+# -- `cosim info FILE.fmu` ---------------------------------------------------------------------------
+_VARIABLE_COLUMNS = ("name", "causality", "variability", "type", "unit", "start", "description")
+
+
+def describe_fmu(path) -> str:
+    """What an FMU offers: FMI version, model, GUID/instantiationToken, interfaces and a variable table."""
+    from fmpy import supported_platforms
+
+    path = Path(path)
+    description = read_description(path)
+    token = "instantiationToken" if description.fmiVersion.startswith("3") else "GUID"
+    lines = [f"{path.name}: FMI {description.fmiVersion}, model {description.modelName}",
+             f"  {token}: {description.guid}",
+             f"  description: {description.description or '-'}",
+             f"  generated by: {description.generationTool or '-'}",
+             f"  co-simulation: {_capabilities(description.coSimulation)}",
+             f"  model exchange: {_capabilities(description.modelExchange)}",
+             f"  platforms: {', '.join(supported_platforms(str(path))) or '-'}",
+             f"  variables ({len(description.modelVariables)}):"]
+    rows = [_VARIABLE_COLUMNS] + [_variable_row(v) for v in description.modelVariables]
+    widths = [max(len(row[i]) for row in rows) for i in range(len(_VARIABLE_COLUMNS) - 1)]
+    for row in rows:
+        lines.append("    " + "  ".join(cell.ljust(w) for cell, w in zip(row, widths)) + "  " + row[-1])
+    return "\n".join(lines)
+
+
+def _capabilities(interface) -> str:
+    if interface is None:
+        return "no"
+    flags = [name for name in sorted(dir(interface))
+             if name.startswith(("can", "provides", "has", "might", "needs")) and getattr(interface, name) is True]
+    return f"modelIdentifier {interface.modelIdentifier}" + (f"; {', '.join(flags)}" if flags else "")
+
+
+def _variable_row(variable) -> tuple[str, ...]:
+    dimensions = getattr(variable, "dimensions", None)
+    kind = variable.type + (f"[{len(dimensions)}-dim array]" if dimensions else "")
+    unit = _Variables.unit(variable)
+    return (variable.name, variable.causality or "-", variable.variability or "-", kind,
+            unit if unit is not None else "-", "-" if variable.start is None else str(variable.start),
+            variable.description or "")

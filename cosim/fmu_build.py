@@ -1,7 +1,7 @@
 """Build the project's FMUs from their sources in fmus/ with the system C compiler.
 
 Each FMU source folder holds ``modelDescription.xml`` and ``sources/<modelIdentifier>.c`` (which
-includes the shared FMI frame from fmus/common). The build compiles that one file with ``cc`` against
+includes the shared FMI frame from fmus/common). The build compiles that one file with $CC (else cc or gcc) against
 the FMI headers fmpy ships, and zips modelDescription.xml, the shared library under
 binaries/<platform>/ and the sources into ``<out>/<modelIdentifier>.fmu``. Built FMUs are never
 committed; tests and users build them (``cosim build-fmus``).
@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import re
+import shlex
 import shutil
 import subprocess
 import tempfile
@@ -23,7 +24,29 @@ FMU_SOURCES = Path(__file__).resolve().parents[1] / "fmus"
 
 
 class FmuBuildError(RuntimeError):
-    """The C compiler is missing or failed."""
+    """The C compiler failed."""
+
+
+class CompilerNotFound(FmuBuildError):
+    """No C compiler to run: a set-up problem, fixed by installing one or setting CC."""
+
+
+def find_compiler(compiler: str | None = None) -> list[str]:
+    """The compiler command: ``compiler``, else $CC (may carry arguments, e.g. ``ccache gcc``), else cc or gcc."""
+    chosen = compiler or os.environ.get("CC")
+    if chosen:
+        words = shlex.split(chosen)
+        found = shutil.which(words[0]) if words else None
+        if not found:
+            source = "given" if compiler else "from CC"
+            raise CompilerNotFound(f"C compiler {chosen!r} ({source}) not found or not executable; set CC to a "
+                                   f"C compiler, e.g. CC=gcc cosim build-fmus")
+        return [found, *words[1:]]
+    found = shutil.which("cc") or shutil.which("gcc")
+    if not found:
+        raise CompilerNotFound("no C compiler found (tried cc and gcc on PATH): install one, or set CC, e.g. "
+                               "CC=/usr/bin/clang cosim build-fmus")
+    return [found]
 
 
 def fmi_headers() -> Path:
@@ -46,9 +69,7 @@ def build_fmu(source: Path, out_dir: Path, compiler: str | None = None) -> Path:
               *sorted((source.parent / "common").glob("*"))]
     if target.exists() and target.stat().st_mtime >= max(p.stat().st_mtime for p in inputs):
         return target
-    compiler = compiler or os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
-    if not compiler:
-        raise FmuBuildError("no C compiler found (cc/gcc, or set CC): needed to build the FMUs in fmus/")
+    command_prefix = find_compiler(compiler)
     binary_dir = platform if description.fmiVersion.startswith("2") else platform_tuple
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
@@ -58,11 +79,9 @@ def build_fmu(source: Path, out_dir: Path, compiler: str | None = None) -> Path:
             stubs = Path(tmp) / "fmi3_stubs.c"
             stubs.write_text(fmi3_stubs(sources[0].read_text() + (source.parent / "common" / "fmi3_frame.c").read_text()))
             sources.append(stubs)
-        command = [compiler, "-shared", "-fPIC", "-O2", "-std=c99", f"-I{fmi_headers()}", *map(str, sources),
+        command = [*command_prefix, "-shared", "-fPIC", "-O2", "-std=c99", f"-I{fmi_headers()}", *map(str, sources),
                    "-o", str(library), "-lm"]
-        result = subprocess.run(command, capture_output=True, text=True)
-        if result.returncode != 0:
-            raise FmuBuildError(f"building {identifier}: {' '.join(command)} failed:\n{result.stderr}")
+        _compile(command, identifier)
         partial = target.with_suffix(".fmu.part")
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as fmu:
             fmu.write(source / "modelDescription.xml", "modelDescription.xml")
@@ -73,6 +92,18 @@ def build_fmu(source: Path, out_dir: Path, compiler: str | None = None) -> Path:
                 fmu.write(path, f"sources/{path.name}")
         partial.replace(target)
     return target
+
+
+def _compile(command: list[str], identifier: str) -> None:
+    try:
+        result = subprocess.run(command, capture_output=True, text=True)
+    except OSError as exc:  # found but cannot run (e.g. a wrong architecture)
+        raise CompilerNotFound(f"cannot run the C compiler {command[0]}: {exc.strerror or exc}; set CC to a "
+                               f"working C compiler") from None
+    if result.returncode != 0:
+        lines = result.stderr.splitlines() or [f"exit status {result.returncode}"]
+        first = next((line for line in lines if "error" in line), lines[-1])
+        raise FmuBuildError(f"building {identifier} with {command[0]} failed: {first.strip()}")
 
 
 _TYPEDEF = re.compile(r"typedef\s+([\w\s\*]+?)\s*\b(fmi3\w+)TYPE\s*\((.*?)\);", re.S)

@@ -126,9 +126,9 @@ def test_mapped_variable_with_the_wrong_causality(fmus):
 
 
 def test_declared_units_are_checked(fmus):
-    data = fmu_scenario(fmus["penalty_contact"])
+    data = fmu_scenario(fmus["penalty_contact"], diagnostics={})
     data["rover"]["wheel_defaults"]["contact"]["outputs"]["torque"]["variables"] = [
-        "frame_a.f[1]", "frame_a.f[2]", "frame_a.f[3]"]
+        "wheel_load", "friction_force", "sinkage"]
     expect_config_error(data, "outputs.torque[0]", "unit 'N'", "'N.m'")
 
 

@@ -76,6 +76,7 @@
     <Float64 name="grouser_thrust" valueReference="53" causality="output" variability="continuous" unit="N" description="grouser thrust"/>
     <Float64 name="entry_angle" valueReference="54" causality="output" variability="continuous" unit="rad" description="contact entry angle"/>
     <Float64 name="time" valueReference="55" causality="independent" variability="continuous" unit="s" description="simulation time"/>
+    <Boolean name="in_contact" valueReference="56" causality="output" variability="discrete" description="the rim touches the contact plane (wheel load > 0)"/>
   </ModelVariables>
   <ModelStructure>
     <Output valueReference="42"/>
@@ -91,5 +92,6 @@
     <Output valueReference="52"/>
     <Output valueReference="53"/>
     <Output valueReference="54"/>
+    <Output valueReference="56"/>
   </ModelStructure>
 </fmiModelDescription>

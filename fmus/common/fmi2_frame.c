@@ -4,6 +4,9 @@
  *   #define N_REALS ...            number of fmi2Real variables, value references 0 .. N_REALS-1
  *   static const double START[N_REALS];   start values
  *   static int model_step(double *r, double step_size, char *message);  outputs from inputs; 0 = ok
+ *   static int model_check(const double *r, char *message);   parameters usable; 0 = ok (at initialisation)
+ *   #define N_BOOLEANS ...         number of fmi2Boolean outputs, value references 0 .. N_BOOLEANS-1
+ *   static int model_boolean(const double *r, size_t index);   their values, computed from the reals
  * Every other FMI 2.0 function exists (fmpy binds them all) and reports an error if not supported.
  */
 #include <stdio.h>
@@ -34,8 +37,13 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const 
 
 fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String resources,
                               const fmi2CallbackFunctions *callbacks, fmi2Boolean visible, fmi2Boolean logging) {
-    if (type != fmi2CoSimulation) return NULL;
-    if (strcmp(guid, MODEL_GUID) != 0) return NULL;
+    const char *refusal = type != fmi2CoSimulation ? "only co-simulation is supported"
+                        : strcmp(guid, MODEL_GUID) != 0 ? "GUID does not match " MODEL_GUID " of " MODEL_IDENTIFIER : NULL;
+    if (refusal) {  /* no instance yet: tell the master why through its logger */
+        if (callbacks && callbacks->logger)
+            callbacks->logger(callbacks->componentEnvironment, name, fmi2Error, "logStatusError", "%s", refusal);
+        return NULL;
+    }
     Instance *inst = calloc(1, sizeof(Instance));
     if (!inst) return NULL;
     memcpy(inst->r, START, sizeof(START));
@@ -51,7 +59,14 @@ void fmi2FreeInstance(fmi2Component c) { free(c); }
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDefined, fmi2Real tol, fmi2Real t0,
                                fmi2Boolean stopDefined, fmi2Real stop) { return fmi2OK; }
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) { return fmi2OK; }
-fmi2Status fmi2ExitInitializationMode(fmi2Component c) { return fmi2OK; }
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    char message[256] = "";
+    if (model_check(((Instance *)c)->r, message)) {
+        log_message((Instance *)c, fmi2Error, "logStatusError", message);
+        return fmi2Error;
+    }
+    return fmi2OK;
+}
 fmi2Status fmi2Terminate(fmi2Component c) { return fmi2OK; }
 fmi2Status fmi2Reset(fmi2Component c) {
     memcpy(((Instance *)c)->r, START, sizeof(START));
@@ -87,10 +102,18 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     return fmi2OK;
 }
 
-/* not supported: integers, booleans, strings, FMU state, derivatives, model exchange */
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
+    Instance *inst = c;
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] >= N_BOOLEANS) { log_message(inst, fmi2Error, "logStatusError", "fmi2GetBoolean: unknown value reference"); return fmi2Error; }
+        value[i] = model_boolean(inst->r, vr[i]) ? fmi2True : fmi2False;
+    }
+    return fmi2OK;
+}
+
+/* not supported: integers, setting booleans, strings, FMU state, derivatives, model exchange */
 #define UNSUPPORTED(...) { log_message((Instance *)c, fmi2Error, "logStatusError", "not supported by " MODEL_IDENTIFIER); return fmi2Error; }
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) UNSUPPORTED()
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) UNSUPPORTED()
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]) UNSUPPORTED()
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]) UNSUPPORTED()
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]) UNSUPPORTED()

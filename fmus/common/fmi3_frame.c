@@ -1,7 +1,9 @@
 /* A minimal FMI 3.0 co-simulation frame around a stateless contact model (Float64 variables only).
  *
  * The model (one .c file that includes this one) provides MODEL_IDENTIFIER, MODEL_TOKEN, N_REALS,
- * START[N_REALS] and model_step(double *r, double step_size, char *message) (0 = ok). The other FMI 3.0
+ * START[N_REALS], model_step(double *r, double step_size, char *message) (0 = ok), model_check(const double
+ * *r, char *message) (parameters usable, at initialisation; 0 = ok), and N_BOOLEANS Boolean outputs with value
+ * references N_REALS .. N_REALS+N_BOOLEANS-1 computed by model_boolean(const double *r, size_t index). The other FMI 3.0
  * functions fmpy binds are generated as error-returning stubs at build time (cosim/fmu_build.py) from
  * fmi3FunctionTypes.h, into sources/fmi3_stubs.c.
  */
@@ -34,7 +36,10 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3
                                          const fmi3ValueReference required[], size_t nRequired,
                                          fmi3InstanceEnvironment environment, fmi3LogMessageCallback log,
                                          fmi3IntermediateUpdateCallback intermediateUpdate) {
-    if (strcmp(token, MODEL_TOKEN) != 0) return NULL;
+    if (strcmp(token, MODEL_TOKEN) != 0) {  /* no instance yet: tell the master why through its logger */
+        if (log) log(environment, fmi3Error, "logStatusError", "instantiationToken does not match " MODEL_TOKEN " of " MODEL_IDENTIFIER);
+        return NULL;
+    }
     Instance *inst = calloc(1, sizeof(Instance));
     if (!inst) return NULL;
     memcpy(inst->r, START, sizeof(START));
@@ -51,7 +56,14 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
                                        fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
     return fmi3OK;
 }
-fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) { return fmi3OK; }
+fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
+    char message[256] = "";
+    if (model_check(((Instance *)instance)->r, message)) {
+        log_message((Instance *)instance, fmi3Error, "logStatusError", message);
+        return fmi3Error;
+    }
+    return fmi3OK;
+}
 fmi3Status fmi3EnterStepMode(fmi3Instance instance) { return fmi3OK; }
 fmi3Status fmi3Terminate(fmi3Instance instance) { return fmi3OK; }
 fmi3Status fmi3Reset(fmi3Instance instance) {
@@ -75,6 +87,16 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
     for (size_t i = 0; i < nvr; i++) {
         if (vr[i] >= N_REALS) { log_message(inst, fmi3Error, "logStatusError", "fmi3SetFloat64: unknown value reference"); return fmi3Error; }
         inst->r[vr[i]] = values[i];
+    }
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Boolean values[],
+                          size_t nValues) {
+    Instance *inst = instance;
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] < N_REALS || vr[i] >= N_REALS + N_BOOLEANS) { log_message(inst, fmi3Error, "logStatusError", "fmi3GetBoolean: unknown value reference"); return fmi3Error; }
+        values[i] = model_boolean(inst->r, vr[i] - N_REALS) ? fmi3True : fmi3False;
     }
     return fmi3OK;
 }

@@ -57,6 +57,7 @@
     <ScalarVariable name="wheel_load" valueReference="39" causality="output" variability="continuous" description="normal contact force"><Real unit="N"/></ScalarVariable>
     <ScalarVariable name="slip" valueReference="40" causality="output" variability="continuous" description="longitudinal slip"><Real unit="1"/></ScalarVariable>
     <ScalarVariable name="friction_force" valueReference="41" causality="output" variability="continuous" description="friction force magnitude"><Real unit="N"/></ScalarVariable>
+    <ScalarVariable name="in_contact" valueReference="0" causality="output" variability="discrete" description="the rim touches the contact plane (wheel load > 0)"><Boolean/></ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
@@ -70,6 +71,7 @@
       <Unknown index="40"/>
       <Unknown index="41"/>
       <Unknown index="42"/>
+      <Unknown index="43"/>
     </Outputs>
   </ModelStructure>
 </fmiModelDescription>

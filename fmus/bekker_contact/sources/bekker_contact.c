@@ -1,10 +1,12 @@
 /* Single-point Bekker-Wong wheel contact as an FMI 3.0 co-simulation FMU: the model of
  * contact_slaves/bekker.py (Wong-Reece arc integration, Janosi-Hanamoto shear, Rankine grouser thrust,
  * lateral Janosi force), operation by operation. Value references: see modelDescription.xml
- * (0-23 frame_a and contact-plane inputs, 24-29 soil inputs, 30-41 parameters, 42-54 outputs, 55 time). */
+ * (0-23 frame_a and contact-plane inputs, 24-29 soil inputs, 30-41 parameters, 42-54 outputs, 55 time,
+ * 56 the Boolean output in_contact). */
 #define MODEL_IDENTIFIER "bekker_contact"
 #define MODEL_TOKEN "{2f4b6c1e-9a7d-4e55-b1c3-5d8e0a7f3b02}"
 #define N_REALS 56  /* vr 55: the independent variable time (FMI 3.0 requires one) */
+#define N_BOOLEANS 1  /* vr 56: in_contact */
 
 static const double START[N_REALS] = {
     0, 0, 0.125,  1, 0, 0, 0, 1, 0, 0, 0, 1,  0, 0, 0,  0, 0, 0,  0, 0, 0,  0, 0, 1,
@@ -147,5 +149,15 @@ static int model_step(double *r, double h, char *message) {
     }
     return 0;
 }
+
+static int model_check(const double *r, char *message) {
+    if (r[RADIUS] <= 0.0 || r[WIDTH] <= 0.0) {  /* NaN passes here and is caught by model_step */
+        snprintf(message, 256, "parameters radius and width must be > 0 m, got %g and %g", r[RADIUS], r[WIDTH]);
+        return 1;
+    }
+    return 0;
+}
+
+static int model_boolean(const double *r, size_t index) { return r[LOAD] > 0.0; }
 
 #include "../../common/fmi3_frame.c"

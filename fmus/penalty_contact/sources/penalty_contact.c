@@ -1,8 +1,10 @@
 /* Penalty wheel-ground contact as an FMI 2.0 co-simulation FMU: the model of contact_slaves/penalty.py.
- * Value references: see modelDescription.xml (0-23 inputs, 24-31 parameters, 32-41 outputs). */
+ * Value references: see modelDescription.xml (0-23 inputs, 24-31 parameters, 32-41 outputs;
+ * Boolean 0: in_contact). */
 #define MODEL_IDENTIFIER "penalty_contact"
 #define MODEL_GUID "{8c4e810f-3df3-4a00-8b4b-7a1f3a3e1c01}"
 #define N_REALS 42
+#define N_BOOLEANS 1  /* in_contact */
 
 static const double START[N_REALS] = {
     0, 0, 0.125,  1, 0, 0, 0, 1, 0, 0, 0, 1,  0, 0, 0,  0, 0, 0,  0, 0, 0,  0, 0, 1,
@@ -53,5 +55,15 @@ static int model_step(double *r, double h, char *message) {
     }
     return 0;
 }
+
+static int model_check(const double *r, char *message) {
+    if (r[RADIUS] <= 0.0) {  /* NaN passes here and is caught by model_step */
+        snprintf(message, 256, "parameter radius must be > 0 m, got %g", r[RADIUS]);
+        return 1;
+    }
+    return 0;
+}
+
+static int model_boolean(const double *r, size_t index) { return r[LOAD] > 0.0; }
 
 #include "../../common/fmi2_frame.c"
