@@ -2,17 +2,21 @@
 ``cosim validate FILE.yaml`` (a rover scenario or a rig file).
 
 User errors (bad YAML, a wheel leaving the terrain, a slave failing) print one line and exit non-zero
-(2: bad input, 3: the run failed); results up to a failure stay on disk.
+(2: bad input, 3: the run failed); results up to a failure stay on disk. SIGINT and SIGTERM stop a run at
+its next step with its results saved (exit 130, 143); a second signal stops it at once.
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from pathlib import Path
 
 from . import __version__
 from .config import load_yaml, parse_scenario
-from .errors import ConfigError, CosimError
+from .errors import ConfigError, CosimError, Interrupted
+from .interrupt import PENDING, stop_on_signals
+from .run_folder import EXPERIMENT_OUTPUTS, RIG_OUTPUTS, RUN_OUTPUTS, VALIDATION_OUTPUTS, claimed_folder
 
 
 def _slave_types():
@@ -47,19 +51,29 @@ def _value(value, scale: float, spec: str) -> str:
     return f"{scale * value:{spec}}" if value is not None else f"{'n/a':>{width}}"
 
 
-def _report(source, exc: CosimError) -> int:
-    """One line on stderr; exit 2 for bad input, 3 for a run that failed."""
-    print(f"error: {source}: {exc}", file=sys.stderr)
-    return 2 if isinstance(exc, ConfigError) else 3
+def _report(source, exc: CosimError, out_dir=None) -> int:
+    """One line on stderr; exit 2 for bad input, 3 for a run that failed, 130/143 for SIGINT/SIGTERM.
+
+    Any error once a signal arrived is reported as the interruption: it is its consequence (a solver or
+    kernel stopped mid-call by a second signal), and the exit code must say the run was stopped.
+    """
+    if PENDING.signal_name is None:
+        print(f"error: {source}: {exc}", file=sys.stderr)
+        return 2 if isinstance(exc, ConfigError) else 3
+    reason = exc if isinstance(exc, Interrupted) else PENDING.error()
+    kept = f"; results up to then are in {out_dir}/" if out_dir else "; results up to then are on disk"
+    print(f"error: {source}: {reason}{kept}", file=sys.stderr)
+    return PENDING.exit_code
 
 
 def _validation(args) -> int:
     from .validation import run_validation
 
     try:
-        result = run_validation(Path(args.out), quick=args.quick, progress=not args.quiet)
+        with _claimed_out_dir(args.out, "--out", VALIDATION_OUTPUTS):
+            result = run_validation(Path(args.out), quick=args.quick, progress=not args.quiet)
     except CosimError as exc:
-        return _report("validation", exc)
+        return _report("validation", exc, args.out)
     rows = result["rows"]
     counts = {v: sum(r["verdict"] == v for r in rows) for v in ("pass", "FAIL", "info")}
     print(f"validation: {counts['pass']} pass, {counts['FAIL']} fail, {counts['info']} informative; "
@@ -70,23 +84,28 @@ def _validation(args) -> int:
 def _experiment(args) -> int:
     from .experiment import load_experiment, run_experiment
 
+    out = None
     try:
         experiment = load_experiment(args.experiment)
         out = Path(args.out or f"results/{experiment.name}")
-        result = run_experiment(experiment, out, args.end_time, progress=not args.quiet)
+        with _claimed_out_dir(out, "--out", EXPERIMENT_OUTPUTS):
+            result = run_experiment(experiment, out, args.end_time, progress=not args.quiet)
     except CosimError as exc:
-        return _report(args.experiment, exc)
+        return _report(args.experiment, exc, out)
     costs = result["costs_cpu_per_sim"]
     print("cpu/sim: " + ", ".join(f"{s} {c:.3f}" for s, c in costs.items()))
     print(f"report in {out}/ (report.md, table.md, table.csv, fig_*.png)")
     return 0
 
 
-def _make_out_dir(out_dir, key: str) -> None:
-    try:
-        Path(out_dir).mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ConfigError(key, f"cannot create output directory {out_dir}: {exc.strerror or exc}") from None
+@contextlib.contextmanager
+def _claimed_out_dir(out_dir, key: str, outputs):
+    """The command's output folder, locked for the command (``key`` names the option or YAML key that chose
+    it); an earlier run's files there are moved into previous/<time>/ (cosim.run_folder says why)."""
+    with claimed_folder(out_dir, key, outputs) as previous:
+        if previous is not None:
+            print(f"earlier results in {out_dir}/ moved to {previous}/")
+        yield
 
 
 def _validate_rig(path, data) -> int:
@@ -106,16 +125,14 @@ def _validate_rig(path, data) -> int:
 def _rig(args) -> int:
     from .rig import load_rig, run_rig
 
+    out = None
     try:
         rig = load_rig(args.rig)
         out = args.out or rig.output_dir
-        _make_out_dir(out, "--out" if args.out else "output.dir")
-        rows = run_rig(rig, out, progress=not args.quiet)
+        with _claimed_out_dir(out, "--out" if args.out else "output.dir", RIG_OUTPUTS):
+            rows = run_rig(rig, out, progress=not args.quiet)
     except CosimError as exc:
-        return _report(args.rig, exc)
-    except KeyboardInterrupt:
-        print("interrupted; results up to now are on disk", file=sys.stderr)
-        return 130
+        return _report(args.rig, exc, out)
     set_key = rig.setpoint_column
     print(f"{'tier':<12} {'pass':>4} {set_key:>18} {'slip':>7} {'DP/W':>7} {'T/(WR)':>7} {'sinkage mm':>10}")
     for r in rows:
@@ -202,18 +219,16 @@ def _validate(args) -> int:
 
 
 def _run(args) -> int:
+    out_dir = None
     try:
         scenario = _read_scenario(args.scenario, _read_data(args))
         from .scenario import run_scenario
 
         out_dir = args.out or scenario.output_dir
-        _make_out_dir(out_dir, "--out" if args.out else "output.dir")
-        summary = run_scenario(scenario, out_dir, progress=not args.quiet)
+        with _claimed_out_dir(out_dir, "--out" if args.out else "output.dir", RUN_OUTPUTS):
+            summary = run_scenario(scenario, out_dir, progress=not args.quiet)
     except CosimError as exc:
-        return _report(args.scenario, exc)
-    except KeyboardInterrupt:
-        print("interrupted; results up to now are on disk", file=sys.stderr)
-        return 130
+        return _report(args.scenario, exc, out_dir)
     _print_summary(summary, out_dir)
     return 0
 
@@ -267,9 +282,31 @@ COMMANDS = {"run": _run, "validate": _validate, "rig": _rig, "validation": _vali
             "build-fmus": _build_fmus, "export-fmu": _export_fmu, "info": _info}
 
 
+# the commands that run simulations: SIGINT/SIGTERM stop them at the next step (cosim.interrupt)
+STOPPABLE = ("run", "rig", "validation", "experiment")
+
+
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
-    return COMMANDS[args.command](args)
+    if args.command not in STOPPABLE:
+        return COMMANDS[args.command](args)
+    with stop_on_signals():
+        try:
+            code = COMMANDS[args.command](args)
+        except (KeyboardInterrupt, Exception) as exc:
+            if PENDING.signal_name is None:  # not caused by a signal: a bug, keep its traceback
+                raise
+            return _report(_source(args), exc)
+    if PENDING.signal_name is not None and code == 0:  # arrived after the last step: the results are complete
+        print(f"error: {_source(args)}: {PENDING.signal_name} received after the run completed; its results are "
+              f"complete", file=sys.stderr)
+        return PENDING.exit_code
+    return code
+
+
+def _source(args) -> str:
+    """The file a command was given, for its messages."""
+    return next((getattr(args, k) for k in ("scenario", "rig", "experiment") if getattr(args, k, None)), args.command)
 
 
 if __name__ == "__main__":

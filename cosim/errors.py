@@ -15,3 +15,20 @@ class ConfigError(CosimError):
 
 class SimulationError(CosimError):
     """A run that cannot go on; the message names the wheel or slave and the simulation time."""
+
+
+class OutputError(SimulationError):
+    """Writing a result file failed (a full disk, an I/O error); names the file and the simulation time."""
+
+    def __init__(self, path, t_s: float | None, exc: OSError):
+        when = "before the first step" if t_s is None else f"at t={t_s:.6g} s"
+        super().__init__(f"cannot write {path} {when}: {exc.strerror or exc}")
+
+
+class Interrupted(CosimError):
+    """The run was stopped by SIGINT or SIGTERM; carries the signal's name and the exit code (128 + signal)."""
+
+    def __init__(self, signal_name: str, exit_code: int, t_s: float | None = None):
+        self.signal_name, self.exit_code = signal_name, exit_code
+        when = "" if t_s is None else f" at t={t_s:.6g} s"
+        super().__init__(f"interrupted by {signal_name}{when}")

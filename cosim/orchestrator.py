@@ -19,6 +19,7 @@ from typing import Protocol, Sequence
 
 from .contract import StepResult, WheelSpec, WheelState, Wrench
 from .errors import SimulationError
+from .interrupt import PENDING
 from .slave import SlaveProxy
 from .terrain import HeightField
 
@@ -72,11 +73,12 @@ class FixedStepOrchestrator:
         finally:
             for proxy in self.slaves:
                 proxy.end()
-            for observer in self.observers:
-                observer.close(error)
+            self._close_observers(error)
 
     def macro_step(self, n: int) -> None:
         t = self.time(n)
+        if PENDING.signal_name is not None:  # SIGINT/SIGTERM noted by cosim.interrupt: stop here, in plain Python
+            raise PENDING.error(t)
         states = self.master.wheel_states(t)
         self._check_on_terrain(states, t)
         results = [proxy.do_step(t, self.step_s, state) for proxy, state in zip(self.slaves, states)]
@@ -85,6 +87,18 @@ class FixedStepOrchestrator:
         self._observe(n, states, results)
         self.last_results = results
         self.steps_done = n + 1
+
+    def _close_observers(self, error):
+        """Close every observer even if one fails (a full disk must not leave the CSV unflushed); the first
+        failure is raised unless the run already failed."""
+        first = None
+        for observer in self.observers:
+            try:
+                observer.close(error)
+            except Exception as exc:
+                first = first or exc
+        if first is not None and error is None:
+            raise first
 
     def _observe(self, n, states, results):
         t = self.time(n)

@@ -16,6 +16,8 @@ import time
 
 from numba.core import event as numba_event
 
+from .errors import OutputError
+
 STANDARD_DIAGNOSTICS = ("wheel_load_N", "sinkage_m", "slip")
 _STATE_COLUMNS = ("x_m", "y_m", "z_m", "vx_m_per_s", "vy_m_per_s", "vz_m_per_s", "spin_rad_per_s")
 _WRENCH_COLUMNS = ("force_x_N", "force_y_N", "force_z_N", "torque_x_Nm", "torque_y_Nm", "torque_z_Nm")
@@ -31,8 +33,9 @@ class CsvRecorder:
         self.wheel_ids = list(wheel_ids)
         self.extra = {w: tuple(d for d in diagnostic_names.get(w, ()) if d not in STANDARD_DIAGNOSTICS)
                       for w in self.wheel_ids}
-        self._file = open(self.path, "w", newline="")
+        self._file = self._open()
         self._writer = None
+        self.last_time_s = None  # of the last row written
         self.rows = 0
         self.sums = {w: {"sinkage_m": 0.0, "slip": 0.0, "wheel_load_N": 0.0} for w in self.wheel_ids}
         self.samples = 0
@@ -51,7 +54,7 @@ class CsvRecorder:
         if self._writer is None:
             self._columns = self._header(master_row)
             self._writer = csv.writer(self._file)
-            self._writer.writerow(self._columns)
+            self._write(self._columns, t_s)
         row = [t_s, *master_row.values()]
         for i, (w, state) in enumerate(zip(self.wheel_ids, states)):
             result = results[i] if results else None
@@ -69,18 +72,38 @@ class CsvRecorder:
                 self.sums[w][key] += value
         if results:
             self.samples += 1
-        self._writer.writerow([f"{v:.10g}" for v in row])
+        self._write([f"{v:.10g}" for v in row], t_s, flush=(self.rows + 1) % self.flush_every == 0)
         self.rows += 1
-        if self.rows % self.flush_every == 0:
-            self._file.flush()
+        self.last_time_s = t_s
 
     def means(self) -> dict[str, dict[str, float]]:
         return {w: {k: (v / self.samples if self.samples else math.nan) for k, v in s.items()}
                 for w, s in self.sums.items()}
 
+    def _open(self):
+        try:
+            return open(self.path, "w", newline="")
+        except OSError as exc:
+            raise OutputError(self.path, None, exc) from None
+
+    def _write(self, fields, t_s, flush=False):
+        """One row; a failed write (full disk, I/O error) stops the run naming the file and the time."""
+        try:
+            self._writer.writerow(fields)
+            if flush:
+                self._file.flush()
+        except OSError as exc:
+            raise OutputError(self.path, t_s, exc) from None
+
     def close(self, error):
-        if not self._file.closed:
-            self._file.close()
+        """Flush and close; a failure here is raised only if the run had none (it would hide the cause)."""
+        if self._file.closed:
+            return
+        try:
+            self._file.close()  # closes even when the final flush fails
+        except OSError as exc:
+            if error is None:
+                raise OutputError(self.path, self.last_time_s, exc) from None
 
 
 class ProgressBar:

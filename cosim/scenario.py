@@ -16,9 +16,11 @@ from importlib import metadata
 from pathlib import Path
 
 from .config import Scenario, SimulationSettings, TerrainSpec
-from .errors import ConfigError, CosimError
+from .errors import ConfigError, CosimError, Interrupted, OutputError
+from .interrupt import PENDING
 from .orchestrator import FixedStepOrchestrator
 from .recorder import CsvRecorder, ProgressBar
+from .run_folder import RUN_OUTPUTS, move_earlier_results
 from .slave import SlaveProxy
 from .terrain import HeightField, flat_terrain, load_height_map, ramp_terrain
 from .terrain_output import TerrainSnapshots
@@ -181,19 +183,25 @@ def run_logged(out_dir, intro: str, assemble, progress: bool = True, extra_obser
     """Assemble (``assemble() -> RunParts``) and run, logging both into ``out_dir/run.log``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    previous = move_earlier_results(out, RUN_OUTPUTS)  # before run.log is opened: it would truncate the earlier one
     log = logging.getLogger("cosim")
-    handler = logging.FileHandler(out / "run.log", mode="w")
+    try:
+        handler = logging.FileHandler(out / "run.log", mode="w")
+    except OSError as exc:
+        raise OutputError(out / "run.log", None, exc) from None
     handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
     log.addHandler(handler)
     if log.level == logging.NOTSET or log.level > logging.INFO:
         log.setLevel(logging.INFO)
     try:
         log.info("%s", intro)
+        if previous is not None:
+            log.info("the earlier run's results in this folder were moved to %s", previous)
         summary = run_parts(assemble(), out, progress, extra_observers)
         log.info("finished: %s", summary["status"])
         return summary
     except BaseException as exc:
-        log.error("failed: %s", exc)
+        log.error("stopped: %s", str(exc) or type(exc).__name__)
         raise
     finally:
         log.removeHandler(handler)
@@ -219,6 +227,9 @@ def run_parts(parts: RunParts, out: Path, progress: bool = True, extra_observers
     error = None
     try:
         orchestrator.run()
+    except OSError as exc:  # an output our writers do not name themselves (they raise OutputError)
+        error = OutputError(exc.filename or out, orchestrator.time(orchestrator.steps_done), exc)
+        raise error from None
     except BaseException as exc:
         error = exc
         raise
@@ -233,8 +244,9 @@ def run_parts(parts: RunParts, out: Path, progress: bool = True, extra_observers
         means = recorder.means()
         summary = {
             "scenario": parts.name,
-            "status": "ok" if error is None else "failed",
-            "error": None if error is None else str(error),
+            "status": _status(error),
+            "error": _error_text(error, orchestrator.time(orchestrator.steps_done)),
+            "warnings": [w for observer in observers for w in getattr(observer, "warnings", ())],
             "simulated_time_s": simulated,
             "steps": orchestrator.steps_done,
             "wall_time_s": wall,
@@ -252,5 +264,35 @@ def run_parts(parts: RunParts, out: Path, progress: bool = True, extra_observers
             "config": parts.config,
         }
         summary = _finite_or_null(summary)
-        (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float, allow_nan=False))
+        _write_summary(out / "summary.json", summary, error)
     return summary
+
+
+def _interrupted(error) -> bool:
+    return isinstance(error, (Interrupted, KeyboardInterrupt))
+
+
+def _status(error) -> str:
+    if error is None:
+        return "ok"
+    return "interrupted" if _interrupted(error) else "failed"
+
+
+def _error_text(error, t_s: float) -> str | None:
+    """One line; a bare KeyboardInterrupt (a second signal, or no handler installed) gets the signal and time."""
+    if error is None:
+        return None
+    if isinstance(error, KeyboardInterrupt):
+        return str(PENDING.error(t_s)) if PENDING.signal_name else f"interrupted (KeyboardInterrupt) at t={t_s:.6g} s"
+    return str(error) or type(error).__name__
+
+
+def _write_summary(path: Path, summary: dict, error) -> None:
+    """A failure to write is the run's error only if it had none; otherwise it is logged (the first cause wins)."""
+    try:
+        path.write_text(json.dumps(summary, indent=2, default=float, allow_nan=False))
+    except OSError as exc:
+        failure = OutputError(path, summary["simulated_time_s"], exc)
+        if error is None:
+            raise failure from None
+        logging.getLogger("cosim").error("%s", failure)

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import OutputError
+
 
 class TerrainSnapshots:
     """Observer: saves the shared terrain at the start, periodically, and at the end."""
@@ -29,8 +31,11 @@ class TerrainSnapshots:
         tr = self.terrain
         layers = {f"{k}": v for k, v in tr.layers.items() if k != "height"}
         path = self.out / name
-        np.savez_compressed(path, heights_m=tr.heights, initial_heights_m=tr.initial_heights, x_min_m=tr.x_min_m,
-                            y_min_m=tr.y_min_m, spacing_m=tr.spacing_m, time_s=time_s, **layers)
+        try:
+            np.savez_compressed(path, heights_m=tr.heights, initial_heights_m=tr.initial_heights, x_min_m=tr.x_min_m,
+                                y_min_m=tr.y_min_m, spacing_m=tr.spacing_m, time_s=time_s, **layers)
+        except OSError as exc:  # a full disk: one line naming the file and the time, earlier files stay
+            raise OutputError(path, time_s, exc) from None
         self.files.append(path.name)
 
     def on_step(self, n, t_s, states, results, master):

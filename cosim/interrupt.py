@@ -1,0 +1,51 @@
+"""SIGINT and SIGTERM as a request to stop: the handler only notes the signal, the run stops at its next step.
+
+Why not Python's default KeyboardInterrupt: raised while a numba kernel or Exudyn's C++ solver runs, it
+surfaces as a numba ``SystemError`` or a solver failure, and summary.json loses the cause. Here the
+orchestrator reads ``PENDING.signal_name`` once per communication step and raises ``Interrupted`` from
+plain Python, so the CSV is closed, the terrain saved and summary.json says ``interrupted``. A second
+signal while the first is pending raises KeyboardInterrupt at once, so a hung run can still be stopped.
+"""
+from __future__ import annotations
+
+import contextlib
+import signal
+
+from .errors import Interrupted
+
+HANDLED = (signal.SIGINT, signal.SIGTERM)
+
+
+class _Pending:
+    signal_name: str | None = None
+    exit_code: int = 0
+
+    def note(self, signum, frame) -> None:
+        if self.signal_name is not None:
+            self._record(signum)
+            raise KeyboardInterrupt(self.signal_name)
+        self._record(signum)
+
+    def _record(self, signum) -> None:
+        self.signal_name, self.exit_code = signal.Signals(signum).name, 128 + signum
+
+    def error(self, t_s: float | None = None) -> Interrupted:
+        return Interrupted(self.signal_name or "SIGINT", self.exit_code or 128 + signal.SIGINT, t_s)
+
+    def clear(self) -> None:
+        self.signal_name, self.exit_code = None, 0
+
+
+PENDING = _Pending()
+
+
+@contextlib.contextmanager
+def stop_on_signals():
+    """Within the block, SIGINT and SIGTERM set ``PENDING``; the previous handlers come back afterwards."""
+    previous = {s: signal.signal(s, PENDING.note) for s in HANDLED}
+    PENDING.clear()
+    try:
+        yield PENDING
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
