@@ -17,6 +17,14 @@ class SimulationError(CosimError):
     """A run that cannot go on; the message names the wheel or slave and the simulation time."""
 
 
+class SolverError(SimulationError):
+    """The master's integrator gave up (e.g. Newton did not converge) at simulation time ``time_s``."""
+
+    def __init__(self, message: str, time_s: float):
+        self.time_s = time_s
+        super().__init__(message)
+
+
 class OutputError(SimulationError):
     """Writing a result file failed (a full disk, an I/O error); names the file and the simulation time."""
 

@@ -17,11 +17,18 @@ from __future__ import annotations
 
 from typing import Protocol, Sequence
 
+import numpy as np
+
 from .contract import StepResult, WheelSpec, WheelState, Wrench
-from .errors import SimulationError
+from .errors import SimulationError, SolverError
 from .interrupt import PENDING
 from .slave import SlaveProxy
 from .terrain import HeightField
+
+
+
+# the parameter that sets a tier's contact stiffness, named in the hint when the master's solver fails
+_STIFFNESS_KEYS = {"penalty": "stiffness_N_per_m", "rigid": "stiffness_per_step", "scm": "elastic_modulus_Pa_per_m"}
 
 
 class Master(Protocol):
@@ -67,6 +74,9 @@ class FixedStepOrchestrator:
                 proxy.start(self.t0_s)
             self.master.advance(self.t0_s, self.step_s, self.n_steps, self.macro_step)
             self._observe(self.n_steps, self.master.wheel_states(self.time(self.n_steps)), self.last_results)
+        except SolverError as exc:
+            error = SimulationError(f"{exc}; {self.divergence_hint()}")
+            raise error from None
         except BaseException as exc:
             error = exc
             raise
@@ -74,6 +84,17 @@ class FixedStepOrchestrator:
             for proxy in self.slaves:
                 proxy.end()
             self._close_observers(error)
+
+    def divergence_hint(self) -> str:
+        """Which wheel most likely made the master's solver fail, and what to change."""
+        if not self.last_results:
+            return "no contact wrench applied yet, so the multibody model itself failed"
+        forces = [float(np.linalg.norm(r.wrench.force_N)) for r in self.last_results]
+        k = int(np.argmax(forces))
+        proxy = self.slaves[k]
+        return (f"largest contact force on wheel {proxy.wheel_id!r} ({proxy.kind}): {forces[k]:.3g} N; its contact "
+                f"is probably too stiff for the step h = {self.step_s:g} s: lower its stiffness "
+                f"({_STIFFNESS_KEYS.get(proxy.kind, 'contact parameters')}) or simulation.communication_step_s")
 
     def macro_step(self, n: int) -> None:
         t = self.time(n)

@@ -28,7 +28,11 @@ counter; the callback checks that Exudyn's time agrees.
 """
 from __future__ import annotations
 
+import contextlib
+import logging
 import math
+import os
+import tempfile
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -39,7 +43,7 @@ from exudyn.utilities import InertiaCuboid, InertiaCylinder, MarkerBodyRigid, Lo
 
 from cosim._jit import njit
 from cosim.contract import WheelSpec, WheelState
-from cosim.errors import SimulationError
+from cosim.errors import SimulationError, SolverError
 
 _OUT = exu.OutputVariableType
 _AXLE_Z_TO_Y = RotationMatrixX(-math.pi / 2)  # torsional connectors act about their local z axis
@@ -188,6 +192,28 @@ class _Drive:
             self.gain = gain
 
 
+@contextlib.contextmanager
+def _exudyn_console_to_log():
+    """Exudyn prints a failed solve's banner and hints on stdout; send them to the run's log instead."""
+    fd, name = tempfile.mkstemp(prefix="exudyn_", suffix=".txt")
+    was_printing = exu.config.printToConsole
+    exu.SetWriteToFile(name, True, False, True)  # flushed at every print: else Exudyn's file stays empty
+    with contextlib.suppress(PermissionError):  # POSIX: both handles stay valid, nothing is left if killed
+        os.unlink(name)
+    exu.config.SetDictionary({"printToConsole": False})
+    try:
+        yield
+    finally:
+        exu.config.SetDictionary({"printToConsole": was_printing})
+        exu.SetWriteToFile("", False)
+        with os.fdopen(fd, encoding="utf-8", errors="replace") as said:
+            text = " ".join(filter(None, (line.strip().strip("* ") for line in said)))
+        if os.path.exists(name):
+            os.unlink(name)
+        if text:
+            logging.getLogger("cosim.exudyn").warning("Exudyn said: %s", text)
+
+
 class ExudynMaster:
     """What every Exudyn master shares: the system, the solver settings and the time loop.
 
@@ -243,20 +269,23 @@ class ExudynMaster:
 
         self.mbs.SetPreStepUserFunction(pre_step)
         try:
-            ok = self.mbs.SolveDynamic(settings, solverType=exu.DynamicSolverType.GeneralizedAlpha,
-                                       showHints=False, showCausingItems=False)
+            with _exudyn_console_to_log():
+                ok = self.mbs.SolveDynamic(settings, solverType=exu.DynamicSolverType.GeneralizedAlpha,
+                                           showHints=False, showCausingItems=False)
         except Exception as exc:
             if failure:
                 raise failure[0] from None
-            raise SimulationError(f"Exudyn solver failed near t={t0_s + calls[0] * solver_step:.6g} s: {exc}") from None
+            ok, said = False, str(exc)
+        else:
+            said = "Newton did not converge"
         finally:
             self.mbs.SetPreStepUserFunction(0)
         if failure:
             raise failure[0]
-        self._update_controls(t0_s + n_steps * step_s)  # t_N is observed like every other communication point
         if not ok or calls[0] < n_steps * substeps:
-            raise SimulationError(f"Exudyn solver stopped at t={t0_s + calls[0] * solver_step:.6g} s "
-                                  f"(Newton did not converge)")
+            t_fail = t0_s + calls[0] * solver_step
+            raise SolverError(f"Exudyn solver failed at t={t_fail:.6g} s ({said})", t_fail)
+        self._update_controls(t0_s + n_steps * step_s)  # t_N is observed like every other communication point
 
     def _settings(self, t0_s, step_s, n_steps):
         s = exu.SimulationSettings()
