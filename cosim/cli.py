@@ -52,6 +52,12 @@ def _value(value, scale: float, spec: str) -> str:
 
 
 def _report(source, exc: CosimError, out_dir=None) -> int:
+def _print_warnings(warnings) -> None:
+    """The input's plausibility warnings (cosim.plausibility), one line each on stderr."""
+    for warning in warnings:
+        print(f"warning: {warning}", file=sys.stderr)
+
+
     """One line on stderr; exit 2 for bad input, 3 for a run that failed, 130/143 for SIGINT/SIGTERM.
 
     Any error once a signal arrived is reported as the interruption: it is its consequence (a solver or
@@ -135,6 +141,7 @@ def _rig(args) -> int:
         return _report(args.rig, exc, out)
     set_key = rig.setpoint_column
     print(f"{'tier':<12} {'pass':>4} {set_key:>18} {'slip':>7} {'DP/W':>7} {'T/(WR)':>7} {'sinkage mm':>10}")
+    _print_warnings(rig.warnings)
     for r in rows:
         print(f"{r['tier']:<12} {r['pass']:>4} {r[set_key]:>18.4g} {r['slip']:>7.3f} {r['dp_over_w']:>7.3f} "
               f"{r['torque_over_wr']:>7.3f} {1000 * r['sinkage_m']:>10.2f}")
@@ -241,6 +248,7 @@ def _add_override_options(command) -> None:
                          help="simulated time (s), the same as --set simulation.end_time_s=SECONDS")
 
 
+    _print_warnings(scenario.warnings)
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="cosim", description="Rover wheel-ground contact co-simulation")
     parser.add_argument("--version", action="version", version=f"cosim (rover-cosim) {__version__}")
@@ -253,6 +261,7 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("scenario")
     for command in (run, check):
         _add_override_options(command)
+        _print_warnings(scenario.warnings)
     rig = commands.add_parser("rig", help="run a single-wheel test rig file (slip or towed sweeps, multipass)")
     rig.add_argument("rig")
     rig.add_argument("--out", help="output directory (default: output.dir of the file)")

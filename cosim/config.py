@@ -18,6 +18,7 @@ from typing import Any
 import yaml
 
 from .errors import ConfigError
+from .plausibility import check_scenario, read_checks
 from .terrain import SoilParameters
 
 GRAVITY_PRESETS_M_PER_S2 = {"earth": 9.81, "moon": 1.62, "mars": 3.71}
@@ -232,6 +233,8 @@ class Scenario:
     output_dir: str
     terrain_snapshot_every_s: float = 0.0  # 0: snapshots at the start and the end only
     source: dict = field(default_factory=dict, compare=False)
+    warnings: tuple[str, ...] = ()  # plausible but suspect input, "<key path>: <message>" (cosim.plausibility)
+    checks: dict = field(default_factory=dict)  # run-time check name -> stop|warn|off (cosim.plausibility.CHECKS)
 
 
 _WHEEL_GEOMETRY = {"radius_m": 0.125, "width_m": 0.125, "mass_kg": 2.0, "grouser_count": 12,
@@ -403,10 +406,13 @@ def parse_scenario(data, slave_types: dict, base_dir: Path = Path("."), name: st
     terrain = _read_terrain(top.section("terrain", required=True), base_dir)
     rover, wheels = _read_rover(top.section("rover", required=True), slave_types, base_dir)
     output_dir, snapshot_every = _read_output(top.section("output"), sim, name)
+    checks = read_checks(top.section("checks"))
     scenario_name = top.string("name", name)
     top.string("description", "")
     top.done()
-    return Scenario(scenario_name, sim, gravity, terrain, rover, wheels, output_dir, snapshot_every, source=data)
+    scenario = Scenario(scenario_name, sim, gravity, terrain, rover, wheels, output_dir, snapshot_every, source=data,
+                        checks=checks)
+    return dataclasses.replace(scenario, warnings=check_scenario(scenario))
 
 
 class _UniqueKeySafeLoader(yaml.SafeLoader):

@@ -15,6 +15,7 @@ the leader's rut before it settles.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import re
 from dataclasses import dataclass, field
@@ -24,6 +25,7 @@ from .config import (ContactSpec, SimulationSettings, TerrainSpec, _read_contact
                      _read_output, _read_simulation, _read_terrain, _Section, _WHEEL_GEOMETRY, check_number,
                      load_yaml)
 from .errors import ConfigError, SimulationError
+from .plausibility import PlausibilityGuard, check_rig, read_checks
 
 RIG_MODES = ("slip", "towed")
 _NAME = re.compile(r"^[A-Za-z0-9_-]+$")
@@ -55,6 +57,8 @@ class RigSpec:
     output_dir: str
     terrain_snapshot_every_s: float = 0.0
     source: dict = field(default_factory=dict, compare=False)
+    warnings: tuple[str, ...] = ()  # plausible but suspect input (cosim.plausibility)
+    checks: dict = field(default_factory=dict)  # run-time check name -> stop|warn|off
 
     @property
     def radius_m(self) -> float:
@@ -112,11 +116,13 @@ def parse_rig(data, base_dir: Path = Path("."), name: str = "rig") -> RigSpec:
     rig = top.section("rig", required=True)
     values = _read_rig(rig, gravity, terrain, SLAVE_TYPES, base_dir)
     output_dir, snapshot_every = _read_output(top.section("output"), sim, name)
+    checks = read_checks(top.section("checks"))
     rig_name = top.string("name", name)
     top.string("description", "")
     top.done()
+    warnings = check_rig(terrain, values["wheel"], values["tiers"], data)
     spec = RigSpec(name=rig_name, simulation=sim, gravity_m_per_s2=gravity, terrain=terrain, output_dir=output_dir,
-                   terrain_snapshot_every_s=snapshot_every, source=data, **values)
+                   terrain_snapshot_every_s=snapshot_every, source=data, warnings=warnings, checks=checks, **values)
     for point in rig_points(spec):  # every run's length is known now: check the ramps fit in
         _check_settling(spec, point)
     return spec
@@ -341,12 +347,20 @@ def assemble_rig_point(rig: RigSpec, point: RigPoint):
     contacts: tuple[ContactSpec, ...] = rig.tiers[point.tier]
     slaves = [SlaveProxy(wid, make_slave(c), c.type) for wid, c in zip(master.wheel_ids, contacts)]
     averages = RigAverages(rig, point, terrain, slaves)
+    guard = _plausibility_guard(rig, terrain, master)
     config = {"rig": rig.source, "run": {"tier": point.tier, rig.setpoint_column: point.setpoint,
                                          "settle_steps": point.settle_steps, "average_steps": point.average_steps}}
     parts = RunParts(f"{rig.name}_{point.tier}_{point.label}", sim, terrain, master, slaves,
                      {wid: c.type for wid, c in zip(master.wheel_ids, contacts)}, config,
-                     rig.terrain_snapshot_every_s, observers=(averages,))
+                     rig.terrain_snapshot_every_s, observers=(averages, guard))
     return parts, averages
+
+
+def _plausibility_guard(rig: RigSpec, terrain, master) -> PlausibilityGuard:
+    """The run-time checks, starting with the file's warnings (logged here: assembly runs inside run.log)."""
+    for warning in rig.warnings:
+        logging.getLogger("cosim").warning("%s", warning)
+    return PlausibilityGuard(terrain, {s.wheel_id: s.radius_m for s in master.wheel_specs()}, rig.checks, rig.warnings)
 
 
 def run_rig_point(rig: RigSpec, tier: str, setpoint: float, out_dir, progress: bool = False) -> list[dict]:

@@ -19,6 +19,7 @@ from .config import Scenario, SimulationSettings, TerrainSpec
 from .errors import ConfigError, CosimError, Interrupted, OutputError
 from .interrupt import PENDING
 from .orchestrator import FixedStepOrchestrator
+from .plausibility import PlausibilityGuard
 from .recorder import CsvRecorder, ProgressBar
 from .run_folder import RUN_OUTPUTS, move_earlier_results
 from .slave import SlaveProxy
@@ -162,9 +163,13 @@ def assemble_scenario(scenario: Scenario) -> RunParts:
     terrain = build_terrain(scenario.terrain)
     master = build_master(scenario, terrain)
     slaves = build_slaves(scenario)
+    for warning in scenario.warnings:  # assembly runs with run.log open
+        logging.getLogger("cosim").warning("%s", warning)
+    guard = PlausibilityGuard(terrain, {s.wheel_id: s.radius_m for s in master.wheel_specs()}, scenario.checks,
+                              scenario.warnings)
     return RunParts(scenario.name, scenario.simulation, terrain, master, slaves,
                     {w.wheel_id: w.contact.type for w in scenario.wheels}, scenario.source,
-                    scenario.terrain_snapshot_every_s)
+                    scenario.terrain_snapshot_every_s, observers=(guard,))
 
 
 def run_scenario(scenario: Scenario, out_dir=None, progress: bool = True, extra_observers=()) -> dict:

@@ -25,7 +25,7 @@ from exudyn.utilities import (LoadForceVector, LoadTorqueVector, MarkerBodyPosit
 from cosim._jit import njit
 from cosim.contract import WheelState
 
-from .rover import RoverMaster, _Drive
+from .rover import RoverMaster, _Drive, box_corners_world
 
 _OUT = exu.OutputVariableType
 
@@ -164,6 +164,13 @@ class PlanarExudynRover(PlanarWheels, RoverMaster):
         mbs.Assemble()
         self._index_nodes(self.wheel_nodes)
         self._chassis_index = np.array([mbs.GetNodeODE2Index(self.chassis_node)], dtype=np.int64)
+
+    def chassis_corners_m(self) -> np.ndarray:
+        """The chassis box's corners in the world frame (8 x 3), for the run-time plausibility checks."""
+        data = self.mbs.systemData
+        pos, rotation, _, _ = planar_states(data.GetODE2Coordinates(), data.GetODE2Coordinates_t(), self._q_ref,
+                                            self._chassis_index, self.y_plane)
+        return box_corners_world(self.params.chassis_size_m, pos[0], rotation[0])
 
     def observe(self) -> dict[str, float]:
         data = self.mbs.systemData

@@ -28,6 +28,7 @@ counter; the callback checks that Exudyn's time agrees.
 """
 from __future__ import annotations
 
+import functools
 import contextlib
 import logging
 import math
@@ -215,6 +216,17 @@ def _exudyn_console_to_log():
 
 
 class ExudynMaster:
+@functools.lru_cache(maxsize=8)
+def _box_corners_local(size_m: tuple) -> np.ndarray:
+    half = 0.5 * np.asarray(size_m, dtype=float)
+    return np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
+
+
+def box_corners_world(size_m: tuple, position_m, rotation) -> np.ndarray:
+    """The 8 corners (8 x 3, world frame) of a box of ``size_m`` centred at ``position_m``, turned by ``rotation``."""
+    return np.asarray(position_m) + _box_corners_local(tuple(size_m)) @ np.asarray(rotation).T
+
+
     """What every Exudyn master shares: the system, the solver settings and the time loop.
 
     A subclass builds its model in ``_build`` (and sets ``wheel_ids``) and may change its loads and
@@ -406,6 +418,12 @@ class ExudynRover(RoverMaster):
             set_load(torque_load, "loadVector", wrench.torque_Nm)
 
     def observe(self) -> dict[str, float]:
+    def chassis_corners_m(self) -> np.ndarray:
+        """The chassis box's corners in the world frame (8 x 3), for the run-time plausibility checks."""
+        get = self.mbs.GetNodeOutput
+        rotation = np.reshape(get(self.chassis_node, _OUT.RotationMatrix), (3, 3))
+        return box_corners_world(self.params.chassis_size_m, get(self.chassis_node, _OUT.Position), rotation)
+
         """Chassis state and drive torques for the recorder (SI units in the names)."""
         get = self.mbs.GetNodeOutput
         pos = get(self.chassis_node, _OUT.Position)

@@ -1,0 +1,325 @@
+"""Plausibility guards (cosim/plausibility.py): meaningless input is exit 2 naming its key, suspect input a
+warning line, and meaningless run states stop the run (exit 3, results kept) or warn, by the ``checks:`` policy."""
+from __future__ import annotations
+
+import copy
+import json
+import logging
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+
+from contact_slaves import SLAVE_TYPES
+from cosim.cli import main
+from cosim.config import parse_scenario, soil_presets
+from cosim.contract import StepResult, WheelState, Wrench
+from cosim.errors import ConfigError, SimulationError
+from cosim.plausibility import CHECKS, PlausibilityGuard
+from cosim.rig import parse_rig
+from cosim.scenario import assemble_scenario
+from cosim.terrain import flat_terrain
+
+ROOT = Path(__file__).parents[1]
+SOILS = yaml.safe_load((ROOT / "cosim" / "presets" / "soils.yaml").read_text())["soils"]
+
+
+def _load(relative: str) -> dict:
+    return yaml.safe_load((ROOT / relative).read_text())
+
+
+@pytest.fixture
+def scm_rover() -> dict:
+    """The paper rover with SCM on both wheels (examples/scm_scm.yaml), flat and short."""
+    data = _load("examples/scm_scm.yaml")
+    data["terrain"].update(type="flat")
+    del data["terrain"]["ramp_start_x_m"], data["terrain"]["ramp_angle_deg"]
+    data["simulation"]["end_time_s"] = 0.3
+    del data["output"]
+    return data
+
+
+@pytest.fixture
+def rig() -> dict:
+    return _load("examples/rig/lunar_scm_vs_bekker.yaml")
+
+
+def _parse(data):
+    return parse_scenario(data, SLAVE_TYPES, ROOT / "examples")
+
+
+def _config_error(data) -> ConfigError:
+    with pytest.raises(ConfigError) as info:
+        _parse(data)
+    return info.value
+
+
+def _write(tmp_path, data, name="s.yaml") -> str:
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return str(path)
+
+
+# -- validation time: errors ---------------------------------------------------------------------------------
+def test_scm_grid_coarser_than_the_wheel_width_is_an_error_naming_the_key_and_wheel(scm_rover, tmp_path, capsys):
+    scm_rover["terrain"]["spacing_m"] = 0.15  # the issue's case: 0 contact nodes, sinkage 0, exit 0
+    assert main(["validate", _write(tmp_path, scm_rover)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert "terrain.spacing_m: 0.15 m is coarser than the width_m (0.125 m) of wheel 'front' (scm)" in err
+
+
+def test_the_same_grid_is_fine_for_a_single_point_tier(scm_rover):
+    scm_rover["terrain"]["spacing_m"] = 0.15
+    scm_rover["rover"]["wheels"][0]["contact"] = {"type": "bekker"}
+    scm_rover["rover"]["wheels"][1]["contact"] = {"type": "bekker"}
+    assert _parse(scm_rover).warnings == ()
+
+
+def test_scm_grid_coarser_than_the_diameter_of_a_wide_wheel_is_an_error(scm_rover):
+    scm_rover["rover"]["wheel_defaults"].update(radius_m=0.05, width_m=0.3, grouser_count=0)
+    scm_rover["terrain"]["spacing_m"] = 0.12
+    assert "coarser than the diameter 2 radius_m (0.1 m) of wheel 'front'" in str(_config_error(scm_rover))
+
+
+@pytest.mark.parametrize("where, path", [("defaults", "rover.wheel_defaults.grouser_height_m"),
+                                         ("wheel", "rover.wheels[1].grouser_height_m")])
+def test_grouser_height_not_below_the_radius_is_an_error_at_its_key(scm_rover, where, path):
+    target = scm_rover["rover"]["wheel_defaults"] if where == "defaults" else scm_rover["rover"]["wheels"][1]
+    target["grouser_height_m"] = 0.125
+    error = _config_error(scm_rover)
+    assert error.path == path and "0.125 m is not below radius_m = 0.125 m" in str(error)
+
+
+@pytest.mark.parametrize("key, extent, message", [
+    ("x_range_m", [0.0, 0.2], "terrain.x_range_m: the terrain spans 0.2 m, less than the diameter (0.25 m)"),
+    ("y_range_m", [-0.05, 0.05], "terrain.y_range_m: the terrain spans 0.1 m, less than the width (0.125 m)")])
+def test_terrain_smaller_than_a_wheel_footprint_is_an_error(scm_rover, key, extent, message):
+    scm_rover["terrain"][key] = extent
+    scm_rover["rover"]["start_x_m"] = 0.1
+    assert message in str(_config_error(scm_rover))
+
+
+def test_rig_files_get_the_geometry_and_grid_errors(rig):
+    bad = copy.deepcopy(rig)
+    bad["rig"]["wheel"]["grouser_height_m"] = 0.2
+    with pytest.raises(ConfigError, match=r"^rig\.wheel\.grouser_height_m: 0\.2 m is not below radius_m"):
+        parse_rig(bad)
+    rig["terrain"]["spacing_m"] = 0.2
+    with pytest.raises(ConfigError, match=r"^terrain\.spacing_m: 0\.2 m is coarser than the width_m .* \(rig\.tiers\.scm"):
+        parse_rig(rig)
+
+
+# -- validation time: warnings --------------------------------------------------------------------------------
+def test_soil_outside_the_published_range_warns_with_the_range_and_its_sources(scm_rover, tmp_path, capsys):
+    scm_rover["terrain"]["soil"] = {"preset": "paper_table1", "n": 5}  # the issue's n: 5 (sinkage 0.66 m)
+    assert main(["validate", _write(tmp_path, scm_rover)]) == 0
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith("warning: ")]
+    low, high = min(s["n"] for s in SOILS), max(s["n"] for s in SOILS)
+    assert lines == [f"warning: terrain.soil.n: n = 5 is outside {low:g} to {high:g}, the range of the "
+                     f"{len(SOILS)} published soils in cosim/presets/soils.yaml (Wong 2008, Bekker 1969, "
+                     f"Ishigami et al. 2007) and the seed paper's Table 1"]
+
+
+def test_a_wheel_soil_override_warns_at_its_own_key(scm_rover):
+    scm_rover["rover"]["wheels"][1]["contact"]["soil"] = {"k_phi_N_per_m_n2": 29.85}  # kN/m^(n+2) by mistake
+    (warning,) = _parse(scm_rover).warnings
+    assert warning.startswith("rover.wheels[1].contact.soil.k_phi_N_per_m_n2: k_phi_N_per_m_n2 = 29.85 is outside ")
+
+
+@pytest.mark.parametrize("soil_id", sorted(soil_presets()))
+def test_every_preset_soil_is_within_the_published_range(scm_rover, soil_id):
+    scm_rover["terrain"]["soil"] = {"preset": soil_id}
+    assert _parse(scm_rover).warnings == ()
+
+
+def test_scm_grid_coarser_than_the_grouser_pitch_warns(scm_rover, tmp_path, capsys):
+    scm_rover["terrain"]["spacing_m"] = 0.1  # under the width 0.125 m, over the pitch 2 pi 0.125 / 12 = 0.065 m
+    assert main(["validate", _write(tmp_path, scm_rover)]) == 0
+    err = capsys.readouterr().err
+    assert ("warning: terrain.spacing_m: 0.1 m is coarser than the grouser pitch 2 pi R / grouser_count = "
+            "0.06545 m of wheel 'front' (scm)") in err
+    assert "wheel 'rear' (scm)" in err
+
+
+def test_rig_soil_warnings_name_the_tier(rig, tmp_path, capsys):
+    rig["rig"]["tiers"]["bekker"] = {"type": "bekker", "soil": {"preset": "lunar_nominal_bekker", "n": 2.5}}
+    assert main(["validate", _write(tmp_path, rig, "rig.yaml")]) == 0
+    assert "warning: rig.tiers.bekker.soil.n: n = 2.5 is outside" in capsys.readouterr().err
+
+
+SHIPPED = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "examples").rglob("*.yaml")
+                 if "experiment" not in p.parts)
+
+
+@pytest.mark.parametrize("relative", SHIPPED)
+def test_shipped_examples_validate_without_errors_or_warnings(relative, capsys):
+    assert main(["validate", str(ROOT / relative)]) == 0
+    assert "warning" not in capsys.readouterr().err
+
+
+def test_the_experiment_and_validation_soils_give_no_warnings():
+    from cosim.experiment import load_experiment
+
+    load_experiment(ROOT / "examples" / "experiment" / "paper_experiment.yaml")  # parses every setup's scenario
+    ding = _load("cosim/presets/validation/ding2011_smooth_wheel.yaml")["soil"]
+    from cosim.plausibility import soil_warnings
+    from cosim.terrain import SoilParameters
+
+    assert soil_warnings(SoilParameters(**ding), "soil") == []
+
+
+# -- the checks: policy ---------------------------------------------------------------------------------------
+def test_checks_default_and_policies(scm_rover):
+    assert _parse(scm_rover).checks == {"below_surface_no_contact": "stop", "sinkage_beyond_radius": "warn",
+                                        "wheel_load_sign": "warn", "chassis_in_terrain": "stop"}
+    scm_rover["checks"] = {"chassis_in_terrain": "off"}
+    assert _parse(scm_rover).checks["chassis_in_terrain"] == "off"
+
+
+@pytest.mark.parametrize("checks, path, text", [
+    ({"chassis_inside": "warn"}, "checks.chassis_inside", "unknown check; checks: below_surface_no_contact"),
+    ({"chassis_in_terrain": "ignore"}, "checks.chassis_in_terrain", "unknown value 'ignore'; expected one of stop"),
+    ("stop", "checks", "expected a mapping")])
+def test_bad_checks_are_config_errors(scm_rover, checks, path, text):
+    scm_rover["checks"] = checks
+    error = _config_error(scm_rover)
+    assert error.path == path and text in str(error)
+
+
+# -- run time: the guard on its own ----------------------------------------------------------------------------
+TERRAIN = flat_terrain((0.0, 2.0), (-0.5, 0.5), 0.01)
+
+
+def _state(z, wheel_id="front"):
+    return WheelState(wheel_id, 0.0, np.array([1.0, 0.0, z]), np.eye(3), np.zeros(3), np.zeros(3))
+
+
+def _result(force_z=0.0, **diagnostics):
+    return StepResult(Wrench(np.array([0.0, 0.0, force_z]), np.zeros(3)), diagnostics)
+
+
+def _guard(**policies):
+    return PlausibilityGuard(TERRAIN, {"front": 0.125, "rear": 0.125}, policies, initial_warnings=("input: w",))
+
+
+def test_a_wheel_centre_below_the_surface_without_contact_stops_naming_wheel_time_and_values():
+    with pytest.raises(SimulationError) as info:
+        _guard().on_step(20, 0.02, [_state(-0.03)], [_result()], None)
+    assert str(info.value) == ("below_surface_no_contact: wheel 'front' at t=0.02 s: centre 0.03 m below the "
+                               "terrain surface (z=-0.03 m, surface 0 m at x=1 m, y=0 m) with no contact force: the "
+                               "contact lost the wheel (checks.below_surface_no_contact: stop; set it to warn or off "
+                               "to go on)")
+
+
+def test_below_the_surface_with_contact_force_is_no_fall_through():
+    guard = _guard()
+    guard.on_step(0, 0.0, [_state(-0.03)], [_result(100.0)], None)
+    assert guard.warnings == ["input: w"]
+
+
+def test_warn_policy_warns_once_per_wheel_and_check_and_logs(caplog):
+    guard = _guard(below_surface_no_contact="warn")
+    with caplog.at_level(logging.WARNING, logger="cosim"):
+        for n in (0, 10, 20):
+            guard.on_step(n, n * 1e-3, [_state(-0.03), _state(-0.04, "rear")], [_result(), _result()], None)
+    assert guard.warnings[0] == "input: w"
+    assert [w.split(" at t=")[0] for w in guard.warnings[1:]] == ["below_surface_no_contact: wheel 'front'",
+                                                                  "below_surface_no_contact: wheel 'rear'"]
+    assert len([r for r in caplog.records if "below_surface_no_contact" in r.getMessage()]) == 2
+
+
+def test_off_policy_and_steps_between_looks_check_nothing():
+    _guard(below_surface_no_contact="off").on_step(0, 0.0, [_state(-0.03)], [_result()], None)
+    _guard().on_step(5, 0.005, [_state(-0.03)], [_result()], None)  # looks every 10th step
+
+
+def test_sinkage_beyond_the_radius_warns():
+    guard = _guard()
+    guard.on_step(0, 0.0, [_state(0.1)], [_result(50.0, sinkage_m=0.2, wheel_load_N=50.0)], None)
+    assert guard.warnings[1] == ("sinkage_beyond_radius: wheel 'front' at t=0 s: sinkage 0.2 m beyond the radius "
+                                 "0.125 m (the soil cannot carry the wheel; Bekker-Wong is undefined there)")
+
+
+@pytest.mark.parametrize("load, warns", [(-50.0, True), (50.0, False), (0.0, False)])
+def test_a_wheel_load_whose_sign_disagrees_with_the_normal_force_warns(load, warns):
+    guard = _guard()
+    guard.on_step(0, 0.0, [_state(0.12)], [_result(50.0, sinkage_m=0.005, wheel_load_N=load)], None)
+    assert (guard.warnings[1:] == ["wheel_load_sign: wheel 'front' at t=0 s: wheel_load_N = -50 N but the force "
+                                   "along the surface normal is 50 N (a sign convention?)"]) == warns
+
+
+def test_a_chassis_corner_inside_the_terrain_stops():
+    master = SimpleNamespace(chassis_corners_m=lambda: np.array([[0.5, 0.0, 0.3], [0.7, 0.1, -0.02]]))
+    with pytest.raises(SimulationError, match=r"^chassis_in_terrain: chassis at t=1 s: a corner 0\.02 m inside the "
+                                              r"terrain \(x=0\.7 m, y=0\.1 m, z=-0\.02 m\)"):
+        _guard().on_step(1000, 1.0, [], [], master)
+    corners_off_terrain = SimpleNamespace(chassis_corners_m=lambda: np.array([[5.0, 0.0, -1.0]]))
+    _guard().on_step(0, 0.0, [], [], corners_off_terrain)
+
+
+# -- run time: in a run ---------------------------------------------------------------------------------------
+def test_chassis_corners_of_both_masters_at_the_start(scm_rover):
+    for planar in (True, False):
+        scm_rover["rover"]["planar"] = planar
+        master = assemble_scenario(_parse(scm_rover)).master
+        corners = master.chassis_corners_m()
+        # start x 0.5, chassis 0.6 x 0.3 x 0.1, wheels (R 0.125, mounted 0.1 below the centre) on z = 0
+        assert corners.min(axis=0) == pytest.approx([0.2, -0.15, 0.175])
+        assert corners.max(axis=0) == pytest.approx([0.8, 0.15, 0.275])
+
+
+@pytest.fixture
+def falling_rover(scm_rover) -> dict:
+    """No contact on either wheel: the rover falls through the ground under Earth gravity."""
+    scm_rover["gravity"] = "earth"
+    scm_rover["rover"]["wheel_defaults"]["contact"] = {"type": "none"}
+    for wheel in scm_rover["rover"]["wheels"]:
+        wheel["contact"] = {"type": "none"}
+    return scm_rover
+
+
+def test_a_wheel_falling_through_stops_the_run_with_exit_3_and_keeps_the_results(falling_rover, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["run", _write(tmp_path, falling_rover), "--out", str(out), "--quiet"]) == 3
+    err = capsys.readouterr().err
+    # R = 0.125 m fallen after sqrt(2 R / g) = 0.16 s (the rear wheel first: the drives pitch the chassis)
+    assert "below_surface_no_contact: wheel 'rear' at t=0.16 s: centre 0.001298 m below the terrain surface" in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "failed" and "below_surface_no_contact" in summary["error"]
+    assert pd.read_csv(out / "timeseries.csv")["time_s"].iloc[-1] == pytest.approx(0.16)
+
+
+def test_the_chassis_check_stops_a_rover_whose_chassis_sinks_in(falling_rover, tmp_path, capsys):
+    falling_rover["checks"] = {"below_surface_no_contact": "warn"}
+    out = tmp_path / "out"
+    assert main(["run", _write(tmp_path, falling_rover), "--out", str(out), "--quiet"]) == 3
+    # the chassis bottom is 0.175 m up: through the ground after sqrt(2 0.175 / g) = 0.19 s
+    assert "error: " in (err := capsys.readouterr().err) and "chassis_in_terrain: chassis at t=0.19 s" in err
+    log = (out / "run.log").read_text()
+    assert "WARNING cosim: below_surface_no_contact: wheel 'front' at t=0.17 s" in log
+    assert "WARNING cosim: below_surface_no_contact: wheel 'rear' at t=0.16 s" in log
+
+
+def test_warn_everything_runs_to_the_end_and_logs_each_warning_once(falling_rover, tmp_path):
+    falling_rover["checks"] = {name: "warn" for name in CHECKS}
+    falling_rover["terrain"]["soil"] = {"preset": "paper_table1", "n": 5}
+    out = tmp_path / "out"
+    assert main(["run", _write(tmp_path, falling_rover), "--out", str(out), "--quiet"]) == 0
+    log = (out / "run.log").read_text()
+    assert log.count("WARNING cosim: terrain.soil.n: n = 5 is outside") == 1
+    assert log.count("below_surface_no_contact: wheel") == 2
+    assert log.count("chassis_in_terrain: chassis at t=0.19 s") == 1
+
+
+def test_the_guard_does_not_change_the_results(scm_rover, tmp_path):
+    runs = {}
+    for policy in ("warn", "off"):
+        scm_rover["checks"] = {name: policy for name in CHECKS}
+        out = tmp_path / policy
+        assert main(["run", _write(tmp_path, scm_rover, f"{policy}.yaml"), "--out", str(out), "--quiet"]) == 0
+        runs[policy] = pd.read_csv(out / "timeseries.csv")
+    pd.testing.assert_frame_equal(runs["warn"], runs["off"], check_exact=True)
