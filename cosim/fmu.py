@@ -57,11 +57,13 @@ _UNITS = {"position": ("m",), "rotation": _DIMENSIONLESS, "velocity": ("m/s",), 
           "force": ("N",), "torque": _TORQUE_UNITS}
 _SIZES = {"position": 3, "rotation": 9, "velocity": 3, "angular_velocity": 3, "terrain_point": 3,
           "terrain_normal": 3, "terrain_height": 1, "force": 3, "torque": 3}
-# a diagnostic's unit follows from its name's suffix (longest first: `_m_per_s` before `_s`); no suffix: 1
-_DIAGNOSTIC_UNITS = (("_rad_per_s", ("rad/s", "1/s")), ("_m_per_s", ("m/s",)), ("_N_per_m", ("N/m",)),
-                     ("_Nm", _TORQUE_UNITS), ("_m2", ("m2",)), ("_m3", ("m3",)), ("_rad", ("rad",)),
-                     ("_deg", ("deg",)), ("_Pa", ("Pa", "N/m2")), ("_kg", ("kg",)), ("_N", ("N",)), ("_m", ("m",)),
-                     ("_s", ("s",)))
+# a quantity's unit follows from its name's suffix (`wheel_load_N`: N); no known suffix: dimensionless
+_SUFFIX_UNITS = sorted((("_rad_per_s", ("rad/s", "1/s")), ("_m_per_s", ("m/s",)), ("_m_per_s2", ("m/s2",)),
+                        ("_N_per_m", ("N/m",)), ("_N_s_per_m", ("N.s/m",)), ("_kg_per_m3", ("kg/m3",)),
+                        ("_N_per_m_n1", ("N/m^(n+1)",)), ("_N_per_m_n2", ("N/m^(n+2)",)), ("_Nm", _TORQUE_UNITS),
+                        ("_m2", ("m2",)), ("_m3", ("m3",)), ("_rad", ("rad",)), ("_deg", ("deg",)),
+                        ("_Pa", ("Pa", "N/m2")), ("_kg", ("kg",)), ("_N", ("N",)), ("_m", ("m",)), ("_s", ("s",))),
+                       key=lambda entry: -len(entry[0]))  # longest first: `_m_per_s` before `_s`
 # soil field -> {FMU unit: factor from the contract's value}; None: any unit (the Bekker moduli's depends on n)
 _SOIL_UNITS = {"k_c_N_per_m_n1": None, "k_phi_N_per_m_n2": None, "n": {"1": 1.0, "": 1.0},
                "cohesion_Pa": {"Pa": 1.0, "N/m2": 1.0, "kPa": 1e-3},
@@ -109,9 +111,10 @@ class FmuConfig:
         return read_fmu_config(section, base_dir)
 
 
-def diagnostic_units(name: str) -> tuple[str, ...]:
-    """The units a diagnostic called ``name`` may have, from its suffix (``wheel_load_N``: N)."""
-    return next((units for suffix, units in _DIAGNOSTIC_UNITS if name.endswith(suffix)), _DIMENSIONLESS)
+def units_from_name(name: str) -> tuple[str, ...]:
+    """The units a quantity called ``name`` may have, from its suffix (``wheel_load_N``: N; first: the
+    spelling to write)."""
+    return next((units for suffix, units in _SUFFIX_UNITS if name.endswith(suffix)), _DIMENSIONLESS)
 
 
 @contextmanager
@@ -314,7 +317,7 @@ def _read_diagnostics(section, variables):
     diagnostics, booleans = [], set()
     diag = section.section("diagnostics")
     for key in list(diag.data):
-        name, units = diag.string(key), diagnostic_units(key)
+        name, units = diag.string(key), units_from_name(key)
         variable = variables.claim(name, diag.key_path(key), ("output",), units, _REAL_OR_BOOLEAN,
                                    slot=f"diagnostic {key!r}")
         if variable.type == "Boolean":

@@ -16,14 +16,14 @@ from importlib import metadata
 from pathlib import Path
 
 from .config import Scenario, SimulationSettings, TerrainSpec
-from .errors import ConfigError, CosimError, Interrupted, OutputError
+from .errors import ConfigError, Interrupted, OutputError
 from .interrupt import PENDING
 from .orchestrator import FixedStepOrchestrator
 from .plausibility import PlausibilityGuard
 from .recorder import CsvRecorder, ProgressBar
 from .run_folder import RUN_OUTPUTS, move_earlier_results
 from .slave import SlaveProxy
-from .terrain import HeightField, flat_terrain, load_height_map, ramp_terrain
+from .terrain import HeightField, HeightMapError, flat_terrain, load_height_map, ramp_terrain
 from .terrain_output import TerrainSnapshots
 
 
@@ -35,8 +35,8 @@ def build_terrain(spec: TerrainSpec) -> HeightField:
                             spec.ramp_angle_deg, spec.height_m, spec.soil)
     try:
         terrain = load_height_map(spec.file, spec.spacing_m, (spec.x_range_m[0], spec.y_range_m[0]), spec.soil)
-    except (OSError, ValueError) as exc:
-        raise CosimError(f"terrain.file: cannot read height map {spec.file}: {exc}") from None
+    except HeightMapError as exc:
+        raise ConfigError("terrain.file", f"height map {spec.file}: {exc}") from None
     terrain.heights += spec.height_m
     return terrain
 

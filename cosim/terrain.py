@@ -13,6 +13,7 @@ of the wheels.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -278,11 +279,86 @@ def ramp_terrain(x_range_m, y_range_m, spacing_m, ramp_start_x_m, angle_deg, hei
     return HeightField(xs[0], ys[0], spacing_m, np.repeat(profile[:, None], ys.size, axis=1), soil)
 
 
+class HeightMapError(ValueError):
+    """A height-map file that cannot be used; the message is the plain reason."""
+
+
 def load_height_map(path, spacing_m, origin_m=(0.0, 0.0), soil=None) -> HeightField:
     """Heights from a .npy file or a whitespace/comma separated text file, rows along x."""
+    return HeightField(origin_m[0], origin_m[1], spacing_m, read_height_map(path), soil)
+
+
+def read_height_map(path) -> np.ndarray:
+    """The checked heights of a height-map file; HeightMapError says why a file is unusable."""
     path = str(path)
-    if path.endswith(".npy"):
-        heights = np.load(path, allow_pickle=False)
-    else:
-        heights = np.loadtxt(path, delimiter="," if path.endswith(".csv") else None, ndmin=2)
-    return HeightField(origin_m[0], origin_m[1], spacing_m, heights, soil)
+    try:
+        heights = _read_npy(path) if path.endswith(".npy") else _read_text(path)
+    except OSError as exc:
+        raise HeightMapError(f"cannot read it: {exc.strerror or exc}") from None
+    _check_heights(heights)
+    return heights
+
+
+def _read_npy(path: str) -> np.ndarray:
+    with open(path, "rb") as f:
+        try:
+            version = np.lib.format.read_magic(f)
+            read_header = np.lib.format.read_array_header_1_0 if version == (1, 0) else \
+                np.lib.format.read_array_header_2_0
+            dtype = read_header(f)[2]
+        except ValueError:
+            raise HeightMapError("not a .npy array (no valid .npy header); save it with numpy.save") from None
+    # a height map is numbers: never unpickle what a file says is an object array
+    if dtype.hasobject:
+        raise HeightMapError("holds Python objects (dtype object), not numbers; save a float array")
+    if dtype.kind not in "biuf":
+        raise HeightMapError(f"holds {dtype} values, not real numbers; save a float array")
+    try:
+        return np.load(path, allow_pickle=False)
+    except (ValueError, EOFError) as exc:
+        raise HeightMapError(f"damaged .npy file: {exc}") from None
+
+
+def _read_text(path: str) -> np.ndarray:
+    delimiter = "," if path.endswith(".csv") else None
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # an empty file: reported as too small below
+            return np.loadtxt(path, delimiter=delimiter, ndmin=2, encoding="utf-8")
+    except UnicodeDecodeError:
+        raise HeightMapError("not a text file of numbers (not UTF-8); give a .npy array or a .csv/.txt table") from None
+    except ValueError as exc:
+        raise HeightMapError(_first_bad_line(path, delimiter) or f"not a table of numbers: {exc}") from None
+
+
+def _first_bad_line(path: str, delimiter) -> str | None:
+    """Where a text height map stops being a table of numbers (1-based line and column)."""
+    width = None
+    with open(path, encoding="utf-8") as f:
+        for line_no, line in enumerate(f, 1):
+            content = line.split("#")[0]
+            if not content.strip():
+                continue
+            values = content.split(delimiter)
+            for column, value in enumerate(values, 1):
+                try:
+                    float(value)
+                except ValueError:
+                    return f"line {line_no}, column {column}: {value.strip()!r} is not a number"
+            if width is not None and len(values) != width:
+                return f"line {line_no} has {len(values)} values, the lines before it {width}"
+            width = len(values)
+    return None
+
+
+def _check_heights(heights: np.ndarray) -> None:
+    if heights.size == 0:
+        raise HeightMapError("holds no heights")
+    if heights.ndim != 2:
+        raise HeightMapError(f"needs a 2-D array (rows along x, columns along y), got shape {heights.shape}")
+    if min(heights.shape) < 2:
+        raise HeightMapError(f"needs at least 2 nodes along x and along y, got {heights.shape[0]} x {heights.shape[1]}")
+    bad = ~np.isfinite(heights)
+    if bad.any():
+        i, j = np.argwhere(bad)[0]
+        raise HeightMapError(f"{int(bad.sum())} heights are NaN or infinite (the first at node (i, j) = ({i}, {j}))")

@@ -4,6 +4,7 @@ from __future__ import annotations
 import copy
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -262,3 +263,39 @@ def test_typo_in_wheel_defaults_contact_is_reported_where_it_is_written(data):
     for wheel in data["rover"]["wheels"]:
         wheel["contact"] = {"type": "bekker"}  # no wheel uses the defaults' contact: still checked
     expect_error(data, "rover.wheel_defaults.contact.stifness_N_per_m", "unknown key")
+
+
+# -- height-map content: bad input (exit 2) naming terrain.file, found by cosim validate ---------------------
+def _height_map_scenario(data, directory: Path, heights) -> Path:
+    np.save(directory / "map.npy", heights, allow_pickle=heights.dtype == object)  # objects: to be refused
+    data["terrain"] = {"type": "height_map", "file": "map.npy", "spacing_m": 0.02, "origin_m": [0.0, -0.2]}
+    path = directory / "scenario.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def test_height_map_with_nan_is_a_config_error_naming_terrain_file(data, tmp_path):
+    from cosim.scenario import build_terrain
+
+    heights = np.zeros((201, 21))
+    heights[7, 3] = np.nan
+    path = _height_map_scenario(data, tmp_path, heights)
+    scenario = parse_scenario(yaml.safe_load(path.read_text()), contact_slaves.SLAVE_TYPES, tmp_path)
+    with pytest.raises(ConfigError) as info:
+        build_terrain(scenario.terrain)
+    assert info.value.path == "terrain.file"
+    assert str(info.value).startswith("terrain.file: height map ") and "map.npy" in str(info.value)
+    assert "NaN or infinite" in str(info.value) and "(7, 3)" in str(info.value)
+
+
+@pytest.mark.parametrize("heights, reason", [(np.zeros(50), "2-D"), (np.zeros((201, 1)), "at least 2 nodes"),
+                                             (np.array([[None, 1.0], [0.0, 0.0]], dtype=object), "Python objects")],
+                         ids=["1-D", "one column", "objects"])
+def test_cosim_validate_finds_a_bad_height_map(data, tmp_path, capsys, heights, reason):
+    from cosim.cli import main
+
+    path = _height_map_scenario(data, tmp_path, heights)
+    assert main(["validate", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and "terrain.file: height map" in err and reason in err, err
+    assert "allow_pickle" not in err

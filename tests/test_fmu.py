@@ -4,7 +4,6 @@ from __future__ import annotations
 import copy
 import logging
 import math
-import shutil
 import zipfile
 from pathlib import Path
 
@@ -15,7 +14,7 @@ import yaml
 from contact_slaves import SLAVE_TYPES
 from cosim.config import parse_scenario
 from cosim.errors import ConfigError, SimulationError
-from cosim.fmu_build import build_all
+from cosim.fmu_build import CompilerNotFound, build_all, find_compiler
 
 from conftest import EXAMPLES, run
 
@@ -24,6 +23,11 @@ FMU_EXAMPLE = EXAMPLES / "fmu" / "penalty_fmu.yaml"
 
 @pytest.fixture(scope="session")
 def fmus(tmp_path_factory):
+    """The project's FMUs, built once; the tests needing them are skipped where there is no C compiler."""
+    try:
+        find_compiler()
+    except CompilerNotFound as exc:
+        pytest.skip(f"cannot build the FMUs: {exc}")
     out = tmp_path_factory.mktemp("fmus")
     return {path.stem: path for path in build_all(out)}
 
@@ -189,12 +193,11 @@ def test_fmus_are_built_from_the_sources(fmus):
 
 
 def test_build_needs_a_compiler(tmp_path, monkeypatch):
-    from cosim.fmu_build import FmuBuildError, build_fmu, source_folders
+    from cosim.fmu_build import build_fmu, source_folders
 
     monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
-    with pytest.raises((FmuBuildError, OSError)):
+    with pytest.raises(CompilerNotFound, match="no-such-cc.*set CC"):
         build_fmu(source_folders()[0], tmp_path)
-    shutil.rmtree(tmp_path, ignore_errors=True)
 
 
 def test_bekker_fmi3_fmu_reproduces_the_native_slave(fmus, tmp_path):

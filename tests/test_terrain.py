@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from cosim.terrain import HeightField, flat_terrain, load_height_map, ramp_terrain
+from cosim.terrain import HeightField, HeightMapError, flat_terrain, load_height_map, ramp_terrain
 
 
 def test_ramp_height_and_normal_are_exact_on_the_plane():
@@ -82,3 +82,53 @@ def test_bad_grids_are_rejected():
         HeightField(0, 0, 0.0, np.zeros((3, 3)))
     with pytest.raises(ValueError, match="NaN"):
         HeightField(0, 0, 0.1, np.full((3, 3), np.nan))
+
+
+def _save_npy(array, **kwargs):
+    return lambda path: np.save(path, array, **kwargs)
+
+
+def _write_text(text):
+    return lambda path: path.write_text(text)
+
+
+def _write_bytes(data):
+    return lambda path: path.write_bytes(data)
+
+
+BAD_HEIGHT_MAPS = [  # (file name, how to write it, what the reason must say)
+    ("nan.npy", _save_npy(np.array([[0.0, 0.0], [np.nan, 0.0]])), ["1 heights are NaN or infinite", "(1, 0)"]),
+    ("inf.csv", _write_text("0,0,0\n0,0,inf\n"), ["NaN or infinite", "(1, 2)"]),
+    ("line.npy", _save_npy(np.zeros(5)), ["2-D", "(5,)"]),
+    ("cube.npy", _save_npy(np.zeros((2, 2, 2))), ["2-D", "(2, 2, 2)"]),
+    ("thin.npy", _save_npy(np.zeros((1, 5))), ["at least 2 nodes", "1 x 5"]),
+    ("thin.txt", _write_text("0 0 0\n"), ["at least 2 nodes", "1 x 3"]),
+    ("empty.csv", _write_text(""), ["no heights"]),
+    ("objects.npy", _save_npy(np.array([{"h": 1.0}, None], dtype=object), allow_pickle=True), ["Python objects"]),
+    ("words.npy", _save_npy(np.array([["a", "b"], ["c", "d"]])), ["<U1", "not real numbers"]),
+    ("text.npy", _write_text("0 0\n0 0\n"), ["not a .npy array"]),
+    ("cut.npy", lambda path: path.write_bytes(_npy_bytes(np.zeros((4, 4)))[:-16]), ["damaged .npy"]),
+    ("word.csv", _write_text("0,0\n0,x\n"), ["line 2, column 2: 'x' is not a number"]),
+    ("ragged.txt", _write_text("0 0 0\n# note\n0 0\n"), ["line 3 has 2 values", "before it 3"]),
+    ("binary.txt", _write_bytes(b"\xff\xfe\x00\x01"), ["not a text file"]),
+]
+
+
+def _npy_bytes(array) -> bytes:
+    import io
+
+    buffer = io.BytesIO()
+    np.save(buffer, array)
+    return buffer.getvalue()
+
+
+@pytest.mark.parametrize("name, write, fragments", BAD_HEIGHT_MAPS, ids=[row[0] for row in BAD_HEIGHT_MAPS])
+def test_bad_height_map_says_why_in_plain_words(tmp_path, name, write, fragments):
+    path = tmp_path / name
+    write(path)
+    with pytest.raises(HeightMapError) as info:
+        load_height_map(path, 0.1)
+    message = str(info.value)
+    assert "\n" not in message and "allow_pickle" not in message and "usecols" not in message, message
+    for fragment in fragments:
+        assert fragment in message, (fragment, message)
