@@ -51,13 +51,13 @@ def _value(value, scale: float, spec: str) -> str:
     return f"{scale * value:{spec}}" if value is not None else f"{'n/a':>{width}}"
 
 
-def _report(source, exc: CosimError, out_dir=None) -> int:
 def _print_warnings(warnings) -> None:
     """The input's plausibility warnings (cosim.plausibility), one line each on stderr."""
     for warning in warnings:
         print(f"warning: {warning}", file=sys.stderr)
 
 
+def _report(source, exc: CosimError, out_dir=None) -> int:
     """One line on stderr; exit 2 for bad input, 3 for a run that failed, 130/143 for SIGINT/SIGTERM.
 
     Any error once a signal arrived is reported as the interruption: it is its consequence (a solver or
