@@ -120,6 +120,7 @@ def _validate_rig(path, data) -> int:
 
     rig = parse_rig(data, Path(path).parent, Path(path).stem)
     check_rig_on_terrain(rig, build_terrain(rig.terrain))
+    _print_warnings(rig.warnings)
     points = rig_points(rig)
     steps = sum(p.total_steps for p in points)
     print(f"{path}: ok (rig, mode {rig.mode}: {len(rig.tiers)} tiers ({', '.join(rig.tiers)}) x "
@@ -141,7 +142,6 @@ def _rig(args) -> int:
         return _report(args.rig, exc, out)
     set_key = rig.setpoint_column
     print(f"{'tier':<12} {'pass':>4} {set_key:>18} {'slip':>7} {'DP/W':>7} {'T/(WR)':>7} {'sinkage mm':>10}")
-    _print_warnings(rig.warnings)
     for r in rows:
         print(f"{r['tier']:<12} {r['pass']:>4} {r[set_key]:>18.4g} {r['slip']:>7.3f} {r['dp_over_w']:>7.3f} "
               f"{r['torque_over_wr']:>7.3f} {1000 * r['sinkage_m']:>10.2f}")
@@ -219,6 +219,7 @@ def _validate(args) -> int:
         check_start_on_terrain(scenario, build_terrain(scenario.terrain))
     except CosimError as exc:
         return _report(args.scenario, exc)
+    _print_warnings(scenario.warnings)
     print(f"{args.scenario}: ok ({len(scenario.wheels)} wheels: "
           f"{', '.join(f'{w.wheel_id}={w.contact.type}' for w in scenario.wheels)}; "
           f"{scenario.simulation.n_steps} steps of {scenario.simulation.communication_step_s:g} s)")
@@ -231,6 +232,7 @@ def _run(args) -> int:
         scenario = _read_scenario(args.scenario, _read_data(args))
         from .scenario import run_scenario
 
+        _print_warnings(scenario.warnings)
         out_dir = args.out or scenario.output_dir
         with _claimed_out_dir(out_dir, "--out" if args.out else "output.dir", RUN_OUTPUTS):
             summary = run_scenario(scenario, out_dir, progress=not args.quiet)
@@ -248,7 +250,6 @@ def _add_override_options(command) -> None:
                          help="simulated time (s), the same as --set simulation.end_time_s=SECONDS")
 
 
-    _print_warnings(scenario.warnings)
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="cosim", description="Rover wheel-ground contact co-simulation")
     parser.add_argument("--version", action="version", version=f"cosim (rover-cosim) {__version__}")
@@ -261,7 +262,6 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("scenario")
     for command in (run, check):
         _add_override_options(command)
-        _print_warnings(scenario.warnings)
     rig = commands.add_parser("rig", help="run a single-wheel test rig file (slip or towed sweeps, multipass)")
     rig.add_argument("rig")
     rig.add_argument("--out", help="output directory (default: output.dir of the file)")

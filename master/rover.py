@@ -215,7 +215,6 @@ def _exudyn_console_to_log():
             logging.getLogger("cosim.exudyn").warning("Exudyn said: %s", text)
 
 
-class ExudynMaster:
 @functools.lru_cache(maxsize=8)
 def _box_corners_local(size_m: tuple) -> np.ndarray:
     half = 0.5 * np.asarray(size_m, dtype=float)
@@ -227,6 +226,7 @@ def box_corners_world(size_m: tuple, position_m, rotation) -> np.ndarray:
     return np.asarray(position_m) + _box_corners_local(tuple(size_m)) @ np.asarray(rotation).T
 
 
+class ExudynMaster:
     """What every Exudyn master shares: the system, the solver settings and the time loop.
 
     A subclass builds its model in ``_build`` (and sets ``wheel_ids``) and may change its loads and
@@ -417,13 +417,13 @@ class ExudynRover(RoverMaster):
             set_load(force_load, "loadVector", wrench.force_N)
             set_load(torque_load, "loadVector", wrench.torque_Nm)
 
-    def observe(self) -> dict[str, float]:
     def chassis_corners_m(self) -> np.ndarray:
         """The chassis box's corners in the world frame (8 x 3), for the run-time plausibility checks."""
         get = self.mbs.GetNodeOutput
         rotation = np.reshape(get(self.chassis_node, _OUT.RotationMatrix), (3, 3))
         return box_corners_world(self.params.chassis_size_m, get(self.chassis_node, _OUT.Position), rotation)
 
+    def observe(self) -> dict[str, float]:
         """Chassis state and drive torques for the recorder (SI units in the names)."""
         get = self.mbs.GetNodeOutput
         pos = get(self.chassis_node, _OUT.Position)
