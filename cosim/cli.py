@@ -42,7 +42,8 @@ def _print_summary(summary, out_dir):
     if motion is not None:
         print(f"  chassis travelled {motion['chassis_distance_m']:.3f} m, final speed "
               f"{motion['chassis_final_speed_m_per_s']:.3f} m/s")
-    print(f"results in {out_dir}/ (timeseries.csv, summary.json, {', '.join(summary['outputs']['terrain'])})")
+    files = ["timeseries.csv", "summary.json", *summary["outputs"]["terrain"], *summary["outputs"]["plots"]]
+    print(f"results in {out_dir}/ ({', '.join(files)})")
 
 
 def _value(value, scale: float, spec: str) -> str:
@@ -242,6 +243,17 @@ def _run(args) -> int:
     return 0
 
 
+def _plot(args) -> int:
+    from .plots import redraw
+
+    try:
+        written = redraw(args.run_dir)
+    except CosimError as exc:
+        return _report(args.run_dir, exc)
+    print(f"redrawn in {args.run_dir}/: {', '.join(p.name for p in written)}")
+    return 0
+
+
 def _add_override_options(command) -> None:
     command.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
                          help="override a value of the file, e.g. rover.wheels[0].contact.type=scm (repeatable; "
@@ -262,6 +274,8 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("scenario")
     for command in (run, check):
         _add_override_options(command)
+    plot = commands.add_parser("plot", help="redraw a run folder's plots (run_plots.png, terrain_final.png)")
+    plot.add_argument("run_dir")
     rig = commands.add_parser("rig", help="run a single-wheel test rig file (slip or towed sweeps, multipass)")
     rig.add_argument("rig")
     rig.add_argument("--out", help="output directory (default: output.dir of the file)")
@@ -287,8 +301,8 @@ def _parser() -> argparse.ArgumentParser:
 
 
 # one function per command; each returns the exit code
-COMMANDS = {"run": _run, "validate": _validate, "rig": _rig, "validation": _validation, "experiment": _experiment,
-            "build-fmus": _build_fmus, "export-fmu": _export_fmu, "info": _info}
+COMMANDS = {"run": _run, "validate": _validate, "plot": _plot, "rig": _rig, "validation": _validation,
+            "experiment": _experiment, "build-fmus": _build_fmus, "export-fmu": _export_fmu, "info": _info}
 
 
 # the commands that run simulations: SIGINT/SIGTERM stop them at the next step (cosim.interrupt)

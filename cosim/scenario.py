@@ -19,6 +19,7 @@ from .config import Scenario, SimulationSettings, TerrainSpec
 from .errors import ConfigError, Interrupted, OutputError
 from .interrupt import PENDING
 from .orchestrator import FixedStepOrchestrator
+from .plots import RunPlots
 from .plausibility import PlausibilityGuard
 from .recorder import CsvRecorder, ProgressBar
 from .run_folder import RUN_OUTPUTS, move_earlier_results
@@ -222,7 +223,8 @@ def run_parts(parts: RunParts, out: Path, progress: bool = True, extra_observers
     motion = _ChassisMotion(sim.n_steps, sim.record_every_steps)
     snapshots = TerrainSnapshots(terrain, out, sim.n_steps,
                                  int(round(parts.terrain_snapshot_every_s / sim.communication_step_s)), sim.t0_s)
-    observers = [clock, recorder, motion, snapshots, *parts.observers, *extra_observers]
+    plots = RunPlots(out, parts.name)  # closed after the recorder: it reads the finished CSV
+    observers = [clock, recorder, motion, snapshots, plots, *parts.observers, *extra_observers]
     if progress:
         observers.append(ProgressBar(sim.n_steps, sim.end_time_s))
     orchestrator = FixedStepOrchestrator(master, slaves, terrain, sim.communication_step_s, sim.n_steps,
@@ -261,7 +263,8 @@ def run_parts(parts: RunParts, out: Path, progress: bool = True, extra_observers
             "wheels": {wheel_id: {"contact": kind, **{f"mean_{k}": v for k, v in means[wheel_id].items()}}
                        for wheel_id, kind in parts.contacts.items()},
             "motion": motion.summary(),
-            "outputs": {"timeseries": "timeseries.csv", "log": "run.log", "terrain": snapshots.files},
+            "outputs": {"timeseries": "timeseries.csv", "log": "run.log", "terrain": snapshots.files,
+                        "plots": plots.files},
             "terrain": {"shape": list(terrain.shape), "spacing_m": terrain.spacing_m,
                         "memory_bytes": terrain.memory_bytes, "volume_change_m3": terrain.volume_m3() - initial_volume},
             "versions": _versions(),

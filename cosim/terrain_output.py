@@ -8,6 +8,7 @@ per-node soil layer (e.g. ``scm_plastic_sinkage_m``).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -22,8 +23,7 @@ class TerrainSnapshots:
         self.terrain, self.out = terrain, Path(out_dir)
         self.n_steps, self.every = n_steps, int(every_n_steps)
         self.last_time_s = t0_s
-        self.path_x = [math.inf, -math.inf]
-        self.path_y = [math.inf, -math.inf]
+        self._tracks: dict[str, _TrackSums] = {}
         self.files: list[str] = []
         self.save("terrain_start.npz", t0_s)  # before the first step changes anything
 
@@ -40,56 +40,193 @@ class TerrainSnapshots:
 
     def on_step(self, n, t_s, states, results, master):
         self.last_time_s = t_s
-        if n % 50 == 0:  # the path extent for the plot; no need to look every step
-            self._extend_path(states)
+        if n % 50 == 0 or n == self.n_steps:  # the wheel tracks for the plot; no need to look every step
+            for state in states:
+                self._tracks.setdefault(state.wheel_id, _TrackSums()).add(state.position_m[0], state.position_m[1])
         if self.every and n and n % self.every == 0 and n != self.n_steps:  # the end has its own file
             self.save(f"terrain_t{t_s:09.3f}s.npz", t_s)
 
-    def _extend_path(self, states):
-        for state in states:
-            x, y = state.position_m[0], state.position_m[1]
-            self.path_x = [min(self.path_x[0], x), max(self.path_x[1], x)]
-            self.path_y = [min(self.path_y[0], y), max(self.path_y[1], y)]
+    def tracks(self) -> dict[str, "Track"]:
+        return {wheel_id: sums.track() for wheel_id, sums in self._tracks.items()}
 
     def close(self, error):
         self.save("terrain_end.npz", self.last_time_s)
         try:
-            self.files.append(plot_final_terrain(self.terrain, self.out / "terrain_final.png", self.path_x,
-                                                 self.path_y, self.last_time_s).name)
+            self.files.append(plot_final_terrain(self.terrain, self.out / "terrain_final.png", self.tracks(),
+                                                 self.last_time_s).name)
         except Exception as exc:  # a plot must never hide the run's own result or error
             (self.out / "terrain_final.png.error.txt").write_text(f"terrain plot failed: {exc}\n")
 
 
-def plot_final_terrain(terrain, path: Path, path_x, path_y, time_s: float, margin_m: float = 0.3) -> Path:
-    """Height change (mm) around the wheel path, top view, plus the profile along the track."""
+@dataclass(frozen=True)
+class Track:
+    """Where a wheel's centre went: its x extent and mean y (the track its rut lies along)."""
+
+    x_min_m: float
+    x_max_m: float
+    y_m: float
+
+
+class _TrackSums:
+    def __init__(self):
+        self.x_min_m, self.x_max_m, self.y_sum_m, self.count = math.inf, -math.inf, 0.0, 0
+
+    def add(self, x: float, y: float) -> None:
+        self.x_min_m, self.x_max_m = min(self.x_min_m, x), max(self.x_max_m, x)
+        self.y_sum_m += y
+        self.count += 1
+
+    def track(self) -> Track:
+        return Track(self.x_min_m, self.x_max_m, self.y_sum_m / self.count)
+
+
+@dataclass(frozen=True)
+class TerrainGrid:
+    """A saved terrain (terrain_*.npz) with the attributes the plot reads from a HeightField."""
+
+    heights: np.ndarray
+    initial_heights: np.ndarray
+    x_min_m: float
+    y_min_m: float
+    spacing_m: float
+    time_s: float
+
+
+def load_terrain(path) -> TerrainGrid:
+    with np.load(path) as data:
+        return TerrainGrid(data["heights_m"], data["initial_heights_m"], float(data["x_min_m"]),
+                           float(data["y_min_m"]), float(data["spacing_m"]), float(data["time_s"]))
+
+
+# height changes below this are rounding, not soil moved: a rigid or penalty tier leaves the terrain as it was
+UNCHANGED_M = 1e-9
+
+
+def plot_final_terrain(terrain, path: Path, tracks: dict[str, Track], time_s: float) -> Path:
+    """terrain_final.png: see ``terrain_figure``."""
+    fig = terrain_figure(terrain, tracks, time_s)  # selects the Agg backend before pyplot is imported here
+    import matplotlib.pyplot as plt
+
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def terrain_figure(terrain, tracks: dict[str, Track], time_s: float, margin_m: float = 0.3):
+    """The height change around the wheel tracks: top view (equal axes), along each track and across the rut;
+    for a terrain no wheel changed, a note saying so instead of a colour map of zeros."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    xs = terrain.x_min_m + terrain.spacing_m * np.arange(terrain.shape[0])
-    ys = terrain.y_min_m + terrain.spacing_m * np.arange(terrain.shape[1])
-    if not math.isfinite(path_x[0]):
-        path_x, path_y = [xs[0], xs[-1]], [ys[0], ys[-1]]
-    keep_x = (xs >= path_x[0] - margin_m) & (xs <= path_x[1] + margin_m)
-    keep_y = (ys >= path_y[0] - margin_m) & (ys <= path_y[1] + margin_m)
-    change_mm = 1000.0 * (terrain.heights - terrain.initial_heights)[np.ix_(keep_x, keep_y)]
-    limit = max(float(np.abs(change_mm).max()), 1e-3)
-    fig, (top, side) = plt.subplots(2, 1, figsize=(10, 6), gridspec_kw={"height_ratios": [2, 1]})
-    mesh = top.pcolormesh(xs[keep_x], ys[keep_y], change_mm.T, cmap="RdBu_r", vmin=-limit, vmax=limit,
-                          shading="nearest")
+    view = _TerrainView(terrain, tracks, margin_m)
+    if view.largest_change_m < UNCHANGED_M:
+        return _unchanged_figure(plt, view, time_s)
+    return _changed_figure(plt, view, time_s)
+
+
+class _TerrainView:
+    """The part of the terrain around the tracks, and the grid rows each track runs along."""
+
+    def __init__(self, terrain, tracks: dict[str, Track], margin_m: float):
+        nx, ny = terrain.heights.shape
+        xs = terrain.x_min_m + terrain.spacing_m * np.arange(nx)
+        ys = terrain.y_min_m + terrain.spacing_m * np.arange(ny)
+        if tracks:
+            keep_x = (xs >= min(t.x_min_m for t in tracks.values()) - margin_m) & \
+                     (xs <= max(t.x_max_m for t in tracks.values()) + margin_m)
+            keep_y = (ys >= min(t.y_m for t in tracks.values()) - margin_m) & \
+                     (ys <= max(t.y_m for t in tracks.values()) + margin_m)
+        else:  # no step was taken: the whole terrain
+            keep_x, keep_y = np.ones(nx, bool), np.ones(ny, bool)
+        self.xs, self.ys = xs[keep_x], ys[keep_y]
+        self.initial_m = terrain.initial_heights[np.ix_(keep_x, keep_y)]
+        self.change_m = terrain.heights[np.ix_(keep_x, keep_y)] - self.initial_m
+        self.largest_change_m = float(np.abs(self.change_m).max())
+        self.rows = self._rows(tracks)
+
+    def _rows(self, tracks) -> dict[int, list[str]]:
+        """Grid row (index into ys) -> the wheels whose track it is (wheels in one track share a row)."""
+        rows: dict[int, list[str]] = {}
+        for wheel_id, track in tracks.items():
+            rows.setdefault(int(np.argmin(np.abs(self.ys - track.y_m))), []).append(wheel_id)
+        return rows
+
+    def rut_column(self) -> int:
+        """A column across a typical stretch of the rut: the median rut depth under the tracks (the deepest
+        spot is where a wheel sat at the start); the largest change if no track runs in a rut."""
+        under_tracks = self.change_m[:, list(self.rows)] if self.rows else self.change_m
+        depth = under_tracks.min(axis=1)
+        rutted = np.flatnonzero(depth <= -UNCHANGED_M)
+        if not len(rutted):
+            return int(np.argmax(np.abs(self.change_m).max(axis=1)))
+        by_depth = rutted[np.argsort(depth[rutted], kind="stable")]
+        return int(by_depth[len(by_depth) // 2])
+
+    def map_height_in(self, width_in: float) -> float:
+        """The top view's height for equal axes at ``width_in``, within what a page shows."""
+        extent_x = max(self.xs[-1] - self.xs[0], 1e-9)
+        extent_y = max(self.ys[-1] - self.ys[0], 1e-9)
+        return float(np.clip(width_in * extent_y / extent_x, 1.2, 6.0))
+
+
+_LINE_STYLES = ("-", "--", "-.", ":")  # tracks with the same profile (left and right) stay visible
+
+
+def _track_label(view: _TerrainView, row: int) -> str:
+    return f"y = {view.ys[row]:.3f} m ({', '.join(view.rows[row])})"
+
+
+def _changed_figure(plt, view: _TerrainView, time_s: float):
+    map_in = view.map_height_in(8.0)
+    fig, (top, along, across) = plt.subplots(3, 1, figsize=(10, map_in + 6.0),
+                                             gridspec_kw={"height_ratios": [map_in, 2.5, 2.5]})
+    change_mm = 1000.0 * view.change_m
+    limit = float(np.abs(change_mm).max())
+    mesh = top.pcolormesh(view.xs, view.ys, change_mm.T, cmap="RdBu_r", vmin=-limit, vmax=limit, shading="nearest")
     top.set_aspect("equal")
     top.set_xlabel("x (m)")
     top.set_ylabel("y (m)")
     top.set_title(f"terrain height change at t = {time_s:.2f} s (rut < 0 < piled soil)")
     fig.colorbar(mesh, ax=top, label="height change (mm)")
-    track = int(np.argmin(np.abs(ys - 0.5 * (path_y[0] + path_y[1]))))
-    side.plot(xs[keep_x], 1000.0 * terrain.initial_heights[keep_x, track], "k--", lw=1, label="initial")
-    side.plot(xs[keep_x], 1000.0 * terrain.heights[keep_x, track], "C3", lw=1, label="final")
-    side.set_xlabel("x (m)")
-    side.set_ylabel(f"z at y = {ys[track]:.3f} m (mm)")
-    side.legend(loc="best")
+    column = view.rut_column()
+    for k, row in enumerate(view.rows):
+        along.plot(view.xs, change_mm[:, row], f"C{k}", lw=1, ls=_LINE_STYLES[k % 4], label=_track_label(view, row))
+        top.axhline(view.ys[row], color=f"C{k}", lw=0.6, ls=":")
+    top.axvline(view.xs[column], color="k", lw=0.6, ls="--")
+    along.set_xlabel("x (m)")
+    along.set_ylabel("height change (mm)")
+    along.set_title("along each wheel track")
+    across.plot(view.ys, change_mm[column, :], "k", lw=1)
+    for k, row in enumerate(view.rows):
+        across.axvline(view.ys[row], color=f"C{k}", lw=0.6, ls=":")
+    across.set_xlabel("y (m)")
+    across.set_ylabel("height change (mm)")
+    across.set_title(f"across the rut at x = {view.xs[column]:.3f} m (median rut depth; dashed line above)")
+    for ax in (along, across):
+        ax.axhline(0.0, color="0.6", lw=0.5)
+        ax.grid(alpha=0.3)
+    if view.rows:
+        along.legend(loc="best", fontsize="small")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return fig
+
+
+def _unchanged_figure(plt, view: _TerrainView, time_s: float):
+    fig, (note, along) = plt.subplots(2, 1, figsize=(10, 5), gridspec_kw={"height_ratios": [1, 2]})
+    note.axis("off")
+    note.text(0.5, 0.5, f"terrain unchanged at t = {time_s:.2f} s: no wheel deformed the soil\n"
+                        f"(largest height change {view.largest_change_m:.1e} m; rigid, penalty and single-point "
+                        f"Bekker contact leave the terrain as it was)", ha="center", va="center", fontsize=11)
+    for k, row in enumerate(view.rows):
+        along.plot(view.xs, view.initial_m[:, row], f"C{k}", lw=1, ls=_LINE_STYLES[k % 4],
+                   label=_track_label(view, row))
+    along.set_xlabel("x (m)")
+    along.set_ylabel("surface height z (m)")
+    along.set_title("surface along each wheel track")
+    along.grid(alpha=0.3)
+    if view.rows:
+        along.legend(loc="best", fontsize="small")
+    fig.tight_layout()
+    return fig

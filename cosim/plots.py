@@ -1,0 +1,149 @@
+"""Plots of a run folder: ``run_plots.png`` (per wheel load, sinkage, slip, and the speeds, against time) and,
+with ``cosim plot RUN_DIR``, ``terrain_final.png`` again from ``terrain_end.npz``.
+
+Every run draws them at its end from what is on disk, also when it failed or was interrupted; a plot that
+fails leaves ``<name>.error.txt`` instead and never hides the run's own result.
+"""
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ConfigError
+from .terrain_output import Track, load_terrain, plot_final_terrain
+
+RUN_PLOTS = "run_plots.png"
+TIMESERIES = "timeseries.csv"
+
+
+class RunFolderError(ConfigError):
+    """A folder or file that is not (or no longer) what a run writes; the path names the file in the folder."""
+
+
+class Timeseries:
+    """timeseries.csv as columns of floats (NaN where a wheel reported nothing)."""
+
+    def __init__(self, path: Path):
+        with open(path, newline="") as f:
+            rows = list(csv.reader(f))
+        if len(rows) < 2:
+            raise RunFolderError(path.name, "no rows recorded")
+        self.columns = rows[0]
+        try:
+            values = np.array([[float(v) for v in row] for row in rows[1:] if len(row) == len(self.columns)])
+        except ValueError as exc:
+            raise RunFolderError(path.name, f"not a time series of numbers: {exc}") from None
+        self._index = {name: i for i, name in enumerate(self.columns)}
+        self.values = values
+
+    def has(self, name: str) -> bool:
+        return name in self._index
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.values[:, self._index[name]]
+
+    @property
+    def wheel_ids(self) -> list[str]:
+        return [c[: -len(".wheel_load_N")] for c in self.columns if c.endswith(".wheel_load_N")]
+
+    def wheel_speed(self, wheel_id: str) -> np.ndarray:
+        v = [self[f"{wheel_id}.v{axis}_m_per_s"] for axis in "xyz"]
+        return np.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
+
+
+class RunPlots:
+    """Observer: draws run_plots.png when the run ends (after the CSV recorder has closed the file)."""
+
+    def __init__(self, out_dir, name: str):
+        self.out, self.name = Path(out_dir), name
+        self.files: list[str] = []
+
+    def on_step(self, n, t_s, states, results, master):
+        pass
+
+    def close(self, error):
+        status = "ok" if error is None else f"stopped: {error or type(error).__name__}"
+        try:
+            self.files.append(plot_run(self.out, f"{self.name} ({status})").name)
+        except Exception as exc:  # a plot must never hide the run's own result or error
+            (self.out / f"{RUN_PLOTS}.error.txt").write_text(f"run plots failed: {exc}\n")
+
+
+def plot_run(run_dir, title: str | None = None) -> Path:
+    """run_plots.png in ``run_dir`` from its timeseries.csv; the title from summary.json unless given."""
+    run_dir = Path(run_dir)
+    fig = run_figure(Timeseries(run_dir / TIMESERIES), title or _title_from_summary(run_dir))
+    import matplotlib.pyplot as plt  # after run_figure chose the Agg backend
+
+    path = run_dir / RUN_PLOTS
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def run_figure(series: Timeseries, title: str):
+    """Per wheel load, sinkage and slip, and the chassis and wheel-centre speeds, against time."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(4, 1, figsize=(10, 10), sharex=True)
+    time_s = series["time_s"]
+    for i, wheel_id in enumerate(series.wheel_ids):
+        style = {"color": f"C{i}", "lw": 1, "label": wheel_id}
+        axes[0].plot(time_s, series[f"{wheel_id}.wheel_load_N"], **style)
+        axes[1].plot(time_s, 1000.0 * series[f"{wheel_id}.sinkage_m"], **style)
+        axes[2].plot(time_s, series[f"{wheel_id}.slip"], **style)
+        axes[3].plot(time_s, series.wheel_speed(wheel_id), **{**style, "label": f"{wheel_id} centre", "ls": "--"})
+    if series.has("chassis.speed_m_per_s"):
+        axes[3].plot(time_s, series["chassis.speed_m_per_s"], "k", lw=1.5, label="chassis")
+    for ax, label in zip(axes, ("wheel load (N)", "sinkage (mm)", "slip (-)", "speed (m/s)")):
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    for ax in (axes[0], axes[-1]):  # the wheels' colours once, and the speed panel's own lines
+        ax.legend(loc="upper right", fontsize="small")
+    axes[-1].set_xlabel("time (s)")
+    axes[0].set_title(title)
+    # fixed margins: tight_layout would measure every label again, a second per run on a busy machine
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.05, top=0.96, hspace=0.12)
+    return fig
+
+
+def _title_from_summary(run_dir: Path) -> str:
+    try:
+        summary = json.loads((run_dir / "summary.json").read_text())
+    except (OSError, ValueError):
+        return run_dir.name
+    status = summary.get("status", "?")
+    if summary.get("error"):
+        status += f": {summary['error']}"
+    return f"{summary.get('scenario', run_dir.name)} ({status})"
+
+
+def wheel_tracks(series: Timeseries) -> dict:
+    """Per wheel (x_min_m, x_max_m, mean y_m) of its centre over the run, from the recorded positions."""
+    tracks = {}
+    for wheel_id in series.wheel_ids:
+        x, y = series[f"{wheel_id}.x_m"], series[f"{wheel_id}.y_m"]
+        if np.isfinite(x).any():
+            tracks[wheel_id] = Track(float(np.nanmin(x)), float(np.nanmax(x)), float(np.nanmean(y)))
+    return tracks
+
+
+def redraw(run_dir) -> list[Path]:
+    """``cosim plot``: run_plots.png and, if the run saved its final terrain, terrain_final.png."""
+    run_dir = Path(run_dir)
+    if not (run_dir / TIMESERIES).is_file():
+        what = "no such folder" if not run_dir.is_dir() else f"no {TIMESERIES} in it"
+        raise RunFolderError("", f"not a run folder ({what})")
+    written = [plot_run(run_dir)]
+    terrain_file = run_dir / "terrain_end.npz"
+    if terrain_file.is_file():
+        grid = load_terrain(terrain_file)
+        tracks = wheel_tracks(Timeseries(run_dir / TIMESERIES))
+        written.append(plot_final_terrain(grid, run_dir / "terrain_final.png", tracks, grid.time_s))
+    return written
