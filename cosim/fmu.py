@@ -28,6 +28,7 @@ to the ``cosim.fmu`` logger (the run's ``run.log``) at the level of its status, 
 """
 from __future__ import annotations
 
+import functools
 import itertools
 import logging
 import math
@@ -365,19 +366,14 @@ def _route_fmi2_message(environment, instance_name, status, category, message):
     if slave is not None:
         slave.log_message(status, category, message)
     else:
-        LOG.log(_LOG_LEVELS.get(status, logging.INFO), "FMU instance %s: %s", instance_name, message)
+        LOG.log(_LOG_LEVELS.get(status, logging.INFO), "FMU instance %s: %s", _text(instance_name), _text(message))
 
 
-_FMI2_LOGGER = None
-
-
+@functools.cache
 def _fmi2_logger():
-    global _FMI2_LOGGER
-    if _FMI2_LOGGER is None:
-        from fmpy.fmi2 import fmi2CallbackLoggerTYPE
+    from fmpy.fmi2 import fmi2CallbackLoggerTYPE
 
-        _FMI2_LOGGER = fmi2CallbackLoggerTYPE(_route_fmi2_message)
-    return _FMI2_LOGGER
+    return fmi2CallbackLoggerTYPE(_route_fmi2_message)  # cached: it must outlive every instance using it
 
 
 def _text(value) -> str:
@@ -415,7 +411,10 @@ class FmuSlave(ContactSlave):
         self.phase = "loading its binary"
         try:
             with working_directory_kept():
-                self._instantiate_fmi2(common) if self.fmi2 else self._instantiate_fmi3(common)
+                if self.fmi2:
+                    self._instantiate_fmi2(common)
+                else:
+                    self._instantiate_fmi3(common)
         except Exception as exc:
             self._release()
             raise SimulationError(f"FMU {self.name} of wheel {wheel.wheel_id!r}: {self.phase} failed: "
@@ -427,11 +426,13 @@ class FmuSlave(ContactSlave):
         config, booleans = self.config, self.config.booleans
         self.inputs = {m.quantity: m for m in config.inputs}
         self.outputs = {m.quantity: m for m in config.outputs}
-        soil = [(refs[s.variable], s.factor * float(getattr(terrain.soil, s.field)), s.causality) for s in config.soil]
-        input_refs = [refs[n] for m in config.inputs for n in m.variables] + [r for r, _, c in soil if c == "input"]
-        self.soil_values = [v for _, v, c in soil if c == "input"]
-        self.parameter_refs = [refs[n] for n, _ in config.parameters] + [r for r, _, c in soil if c == "parameter"]
-        self.parameter_values = [v for _, v in config.parameters] + [v for _, v, c in soil if c == "parameter"]
+        soil_value = {s: s.factor * float(getattr(terrain.soil, s.field)) for s in config.soil}
+        soil_inputs = [s for s in config.soil if s.causality == "input"]  # set every step with the pose
+        soil_parameters = [s for s in config.soil if s.causality == "parameter"]  # set before initialisation
+        input_refs = [refs[n] for m in config.inputs for n in m.variables] + [refs[s.variable] for s in soil_inputs]
+        self.soil_values = [soil_value[s] for s in soil_inputs]
+        self.parameter_refs = [refs[n] for n, _ in config.parameters] + [refs[s.variable] for s in soil_parameters]
+        self.parameter_values = [v for _, v in config.parameters] + [soil_value[s] for s in soil_parameters]
         diagnostic_outputs = [n for _, n in config.diagnostics] + list(config.record)
         reals = [n for m in config.outputs for n in m.variables] + [n for n in diagnostic_outputs if n not in booleans]
         bools = [n for n in diagnostic_outputs if n in booleans]
@@ -535,9 +536,8 @@ class FmuSlave(ContactSlave):
         text = _text(message)
         if status >= _DISCARD:
             self.failure_reason = text
-        wheel = self.wheel.wheel_id if getattr(self, "wheel", None) else "?"
-        LOG.log(_LOG_LEVELS.get(status, logging.INFO), "FMU %s (wheel %s) [%s] t=%.6g s: %s", self.name, wheel,
-                _text(category), self.time_s, text)
+        LOG.log(_LOG_LEVELS.get(status, logging.INFO), "FMU %s (wheel %s) [%s] t=%.6g s: %s", self.name,
+                self.wheel.wheel_id, _text(category), self.time_s, text)
 
     def start(self, t0_s):
         self.time_s = t0_s

@@ -56,6 +56,7 @@ rover:
         wheel_load_N: wheel_load
         slip: slip
         friction_force_N: friction_force
+        in_contact: in_contact         # a Boolean output, recorded as 0/1
   wheels:
     - id: front
       mount_position_m: [0.25, 0.0, -0.1]
