@@ -47,3 +47,14 @@ def run_in(tmp_path):
     def _run(data, name="run", observers=()):
         return run(data, tmp_path / name, observers)
     return _run
+
+
+def build_example_fmus() -> None:
+    """Build the FMUs into fmus/build (where the examples point), or skip where there is no C compiler."""
+    from cosim.fmu_build import FMU_SOURCES, CompilerNotFound, build_all, find_compiler
+
+    try:
+        find_compiler()
+    except CompilerNotFound as exc:
+        pytest.skip(f"cannot build the FMUs: {exc}")
+    build_all(FMU_SOURCES / "build")  # rebuilt only when the sources changed

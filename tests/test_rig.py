@@ -121,9 +121,9 @@ def test_penalty_sinkage_is_load_over_stiffness(tmp_path):
 
 def test_an_fmu_tier_runs_like_its_native_slave(tmp_path):
     from cosim.config import load_yaml
-    from cosim.fmu_build import FMU_SOURCES, build_all
+    from conftest import build_example_fmus
 
-    build_all(FMU_SOURCES / "build")  # where the example's path points; rebuilt only when the sources changed
+    build_example_fmus()
     contact = load_yaml(EXAMPLES / "fmu" / "penalty_fmu.yaml")["rover"]["wheel_defaults"]["contact"]
     data = rig_data(slips=[0.2], tiers={"fmu": contact, "native": {"type": "penalty"}})  # same parameters
     rows = {r["tier"]: r for r in run_rig(parse_rig(data, EXAMPLES / "fmu"), tmp_path / "out")}

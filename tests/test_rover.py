@@ -6,7 +6,7 @@ import pytest
 
 import exudyn as exu
 
-from conftest import EXAMPLES, example, flat_rover
+from conftest import EXAMPLES, build_example_fmus, example, flat_rover
 
 WHEEL_COLUMNS = ("x_m", "z_m", "vx_m_per_s", "spin_rad_per_s", "force_x_N", "force_z_N", "torque_y_Nm",
                  "wheel_load_N", "sinkage_m", "slip", "drive_torque_Nm")
@@ -120,9 +120,8 @@ def test_gravity_presets_set_the_wheel_loads(run_in, preset, g):
 def test_every_example_validates():
     from contact_slaves import SLAVE_TYPES
     from cosim.config import load_scenario
-    from cosim.fmu_build import FMU_SOURCES, build_all
 
-    build_all(FMU_SOURCES / "build")  # the FMU examples use fmus/build, as after `cosim build-fmus`
+    build_example_fmus()  # the FMU examples use fmus/build, as after `cosim build-fmus`
 
     from cosim.experiment import load_experiment, setup_scenario
     from cosim.config import parse_scenario
