@@ -157,6 +157,8 @@ SHIPPED = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "examples").rglob("*.
 
 @pytest.mark.parametrize("relative", SHIPPED)
 def test_shipped_examples_validate_without_errors_or_warnings(relative, capsys):
+    if relative.startswith("examples/fmu/") and not any((ROOT / "fmus" / "build").glob("*.fmu")):
+        pytest.skip("the example FMUs are not built (cosim build-fmus)")
     assert main(["validate", str(ROOT / relative)]) == 0
     assert "warning" not in capsys.readouterr().err
 
@@ -323,3 +325,20 @@ def test_the_guard_does_not_change_the_results(scm_rover, tmp_path):
         assert main(["run", _write(tmp_path, scm_rover, f"{policy}.yaml"), "--out", str(out), "--quiet"]) == 0
         runs[policy] = pd.read_csv(out / "timeseries.csv")
     pd.testing.assert_frame_equal(runs["warn"], runs["off"], check_exact=True)
+
+
+def test_the_issues_n_5_soil_warns_then_the_sinking_chassis_stops_the_run(tmp_path, capsys):
+    """The issue's case: n = 5 on the paper rover under Earth gravity, accepted silently before (sinkage 0.66 m)."""
+    data = _load("examples/paper_rover.yaml")
+    data["simulation"]["end_time_s"] = 1.0
+    data["gravity"] = "earth"
+    data["terrain"]["soil"] = {"preset": "paper_table1", "n": 5}
+    out = tmp_path / "out"
+    assert main(["run", _write(tmp_path, data), "--out", str(out), "--quiet"]) == 3
+    err = capsys.readouterr().err.splitlines()
+    assert err[0].startswith("warning: terrain.soil.n: n = 5 is outside 0.11 to 1.6")
+    assert "chassis_in_terrain: chassis at t=" in err[-1] and err[-1].startswith("error: ")
+    summary = json.loads((out / "summary.json").read_text())
+    sinking = sorted(w.split(" at t=")[0] for w in summary["warnings"] if w.startswith("sinkage_beyond_radius"))
+    assert sinking == ["sinkage_beyond_radius: wheel 'front'", "sinkage_beyond_radius: wheel 'rear'"]
+    assert summary["status"] == "failed" and summary["error"].startswith("chassis_in_terrain")
