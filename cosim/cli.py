@@ -1,5 +1,5 @@
 """Command line: ``cosim run SCENARIO.yaml [--out DIR]``, ``cosim rig RIG.yaml [--out DIR]`` and
-``cosim validate FILE.yaml`` (a rover scenario or a rig file).
+``cosim validate FILE.yaml`` (a rover scenario, a rig or an experiment file).
 
 User errors (bad YAML, a wheel leaving the terrain, a slave failing) print one line and exit non-zero
 (2: bad input, 3: the run failed); results up to a failure stay on disk. SIGINT and SIGTERM stop a run at
@@ -89,11 +89,12 @@ def _validation(args) -> int:
 
 
 def _experiment(args) -> int:
-    from .experiment import load_experiment, run_experiment
+    from .experiment import check_experiment, load_experiment, run_experiment
 
     out = None
     try:
         experiment = load_experiment(args.experiment)
+        check_experiment(experiment, args.end_time)  # bad input found before an earlier report is moved aside
         out = Path(args.out or f"results/{experiment.name}")
         with _claimed_out_dir(out, "--out", EXPERIMENT_OUTPUTS):
             result = run_experiment(experiment, out, args.end_time, progress=not args.quiet)
@@ -113,6 +114,25 @@ def _claimed_out_dir(out_dir, key: str, outputs):
         if previous is not None:
             print(f"earlier results in {out_dir}/ moved to {previous}/")
         yield
+
+
+def _validate_experiment(path, data) -> int:
+    from .experiment import check_experiment, parse_experiment
+
+    experiment = parse_experiment(data, Path(path))
+    scenarios = check_experiment(experiment)
+    simulation = scenarios[experiment.reference][1].simulation
+    traction = "no traction check" if experiment.traction is None else \
+        f"traction check at {len(experiment.traction.slips)} slips"
+    print(f"{path}: ok (experiment {experiment.name}: {len(scenarios)} setup{'s' * (len(scenarios) != 1)} "
+          f"({', '.join(f'{s} [{_contacts(sc)}]' for s, (_, sc) in scenarios.items())}), reference "
+          f"{experiment.reference}; {simulation.n_steps} steps of {simulation.communication_step_s:g} s each; "
+          f"{traction})")
+    return 0
+
+
+def _contacts(scenario) -> str:
+    return ", ".join(f"{w.wheel_id}={w.contact.type}" for w in scenario.wheels)
 
 
 def _validate_rig(path, data) -> int:
@@ -198,22 +218,28 @@ def _read_data(args):
 
 
 def _read_scenario(path, data):
-    """A rover scenario's data -> Scenario; a rig file is refused with the command that runs it."""
+    """A rover scenario's data -> Scenario; a rig or experiment file is refused with the command that runs it."""
+    from .experiment import is_experiment_data
     from .rig import is_rig_data
 
     if is_rig_data(data):
         raise ConfigError("rig", f"a single-wheel rig file: run it with `cosim rig {path}`")
+    if is_experiment_data(data):
+        raise ConfigError("setups", f"an experiment file: run it with `cosim experiment {path}`")
     path = Path(path)
     return parse_scenario(data, _slave_types(), path.parent, path.stem)
 
 
 def _validate(args) -> int:
+    from .experiment import is_experiment_data
     from .rig import is_rig_data
 
     try:
         data = _read_data(args)
         if is_rig_data(data):
             return _validate_rig(args.scenario, data)
+        if is_experiment_data(data):
+            return _validate_experiment(args.scenario, data)
         scenario = _read_scenario(args.scenario, data)
         from .scenario import build_terrain, check_start_on_terrain
 

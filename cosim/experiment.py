@@ -35,11 +35,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import yaml
 
-from .config import _Section, parse_scenario
+from .config import _read_contact, _Section, load_yaml, parse_scenario
 from .errors import ConfigError
-from .experiment_traction import TRACTION_COLUMNS, TractionSweep, plot_traction, read_traction, run_traction
+from .experiment_traction import (TRACTION_COLUMNS, TractionSweep, plot_traction, read_traction, rig_data,
+                                  run_traction, traction_plan)
 
 SIGNALS = ("tractive_force_N", "wheel_load_N", "drive_torque_Nm", "sinkage_m")
 UNITS = {"tractive_force_N": "N", "wheel_load_N": "N", "drive_torque_Nm": "N m", "sinkage_m": "m",
@@ -98,29 +98,28 @@ class Experiment:
     traction: TractionSweep | None = TractionSweep()  # None: no rig sweep
 
 
-def load_experiment(path) -> Experiment:
-    from .config import _UniqueKeySafeLoader
+def is_experiment_data(data) -> bool:
+    """An experiment file is a mapping with a top-level ``setups`` or ``scenario`` key (no scenario has them)."""
+    return isinstance(data, dict) and ("setups" in data or "scenario" in data)
 
+
+def load_experiment(path) -> Experiment:
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError("", f"experiment file not found: {path}")
-    top = _Section(yaml.load(path.read_text(encoding="utf-8"), Loader=_UniqueKeySafeLoader), "")
+    return parse_experiment(load_yaml(path, "experiment"), path)
+
+
+def parse_experiment(data, path: Path) -> Experiment:
+    """Check an experiment mapping read from ``path`` (its scenario is found relative to it)."""
+    top = _Section(data, "")
     scenario_path = path.parent / top.string("scenario")
-    if not scenario_path.is_file():
-        raise ConfigError("scenario", f"scenario file not found: {scenario_path}")
-    base = yaml.load(scenario_path.read_text(encoding="utf-8"), Loader=_UniqueKeySafeLoader)
-    setups_section = top.section("setups", required=True)
-    setups = {}
-    for name in list(setups_section.data):
-        wheels = setups_section.section(name, required=True)
-        setups[name] = {wheel: wheels.raw(wheel) for wheel in list(wheels.data)}
-        wheels.done()
-    setups_section.done()
+    base = _load_base_scenario(scenario_path)
+    setups = _read_setups(top.section("setups", required=True), scenario_path.parent)
     reference = top.string("reference", next(iter(setups)), choices=tuple(setups))
     windows = top.section("windows", required=True)
     flat, slope = windows.vector("flat_travel_m", 2), windows.number("slope_last_s")
     windows.done()
-    end_time = top.number("end_time_s", base.get("simulation", {}).get("end_time_s", 20.0))
+    end_time = top.number("end_time_s", _scenario(base, scenario_path.parent).simulation.end_time_s)
+    check_end_time(base, scenario_path.parent, end_time, "end_time_s")
     traction = read_traction(top.section("traction"))
     name = top.string("name", path.stem)
     top.string("description", "")
@@ -128,10 +127,52 @@ def load_experiment(path) -> Experiment:
     return Experiment(name, base, scenario_path.parent, setups, reference, flat, slope, end_time, traction)
 
 
+def _load_base_scenario(scenario_path: Path) -> dict:
+    """The referenced scenario's mapping; its errors name the file (and its key path)."""
+    try:
+        data = load_yaml(scenario_path)
+        _scenario(data, scenario_path.parent)
+    except ConfigError as exc:
+        raise ConfigError("scenario", f"{scenario_path}: {exc}") from None
+    return data
+
+
+def _scenario(data: dict, base_dir: Path):
+    from contact_slaves import SLAVE_TYPES
+
+    return parse_scenario(copy.deepcopy(data), SLAVE_TYPES, base_dir)
+
+
+def check_end_time(base: dict, base_dir: Path, end_time_s: float, key: str) -> None:
+    """The experiment's end time must suit the scenario's simulation settings (a whole number of steps)."""
+    simulation = {**(base.get("simulation") or {}), "end_time_s": end_time_s}
+    try:
+        _scenario({**base, "simulation": simulation}, base_dir)
+    except ConfigError as exc:
+        raise ConfigError(key, f"with the scenario's simulation settings: {exc}") from None
+
+
+def _read_setups(section: _Section, base_dir: Path) -> dict:
+    """Setup name -> {wheel id: contact mapping}, every contact checked where the experiment file writes it."""
+    from contact_slaves import SLAVE_TYPES
+
+    if not section.data:
+        raise ConfigError(section.path, "expected a non-empty mapping of setup name -> {wheel id: contact}")
+    setups = {}
+    for name in list(section.data):
+        wheels = section.section(name, required=True)
+        for wheel in list(wheels.data):
+            _read_contact(wheels.section(wheel, required=True), SLAVE_TYPES, base_dir)
+        setups[name] = {wheel: wheels.raw(wheel) for wheel in list(wheels.data)}
+        wheels.done()
+    section.done()
+    return setups
+
+
 def setup_scenario(experiment: Experiment, setup: str, end_time_s: float | None = None) -> dict:
     data = copy.deepcopy(experiment.base)
     data["name"] = f"{experiment.name}_{setup}"
-    data.setdefault("simulation", {})["end_time_s"] = end_time_s or experiment.end_time_s
+    data["simulation"] = {**(data.get("simulation") or {}), "end_time_s": end_time_s or experiment.end_time_s}
     wheels = {w["id"]: w for w in data["rover"]["wheels"]}
     for wheel_id, contact in experiment.setups[setup].items():
         if wheel_id not in wheels:
@@ -148,16 +189,55 @@ def setup_scenarios(experiment: Experiment, end_time_s: float | None = None) -> 
     scenarios = {}
     for setup in experiment.setups:
         data = setup_scenario(experiment, setup, end_time_s)
-        scenarios[setup] = (data, parse_scenario(data, SLAVE_TYPES, experiment.base_dir, data["name"]))
+        try:
+            scenarios[setup] = (data, parse_scenario(data, SLAVE_TYPES, experiment.base_dir, data["name"]))
+        except ConfigError as exc:  # e.g. a setup's contact merged with the scenario's wheel defaults
+            raise ConfigError(f"setups.{setup}", f"the scenario with this setup: {exc}") from None
     return scenarios
+
+
+def check_experiment(experiment: Experiment, end_time_s: float | None = None) -> dict:
+    """Everything an experiment run would find wrong with its input, before anything runs: every setup's
+    scenario, the shared terrain and the start on it, and the traction check's rig files.
+    Returns setup_scenarios()."""
+    from .scenario import build_terrain, check_start_on_terrain
+
+    if end_time_s is not None:
+        check_end_time(experiment.base, experiment.base_dir, end_time_s, "--end-time")
+    scenarios = setup_scenarios(experiment, end_time_s)
+    terrain = build_terrain(scenarios[experiment.reference][1].terrain)  # the setups change contacts only
+    for _, scenario in scenarios.values():
+        check_start_on_terrain(scenario, terrain)
+    if experiment.traction is not None:
+        _check_traction_rigs(experiment, scenarios)
+    return scenarios
+
+
+def _check_traction_rigs(experiment: Experiment, scenarios: dict) -> None:
+    """The traction check's rig files, as run_traction will build them; errors named by the traction key."""
+    from .rig import check_rig_on_terrain, parse_rig
+    from .scenario import build_terrain
+
+    reference_data, reference_scenario = scenarios[experiment.reference]
+    for case in traction_plan(experiment, scenarios, experiment.traction)[0].values():
+        try:
+            rig = parse_rig(rig_data(experiment, reference_data, reference_scenario, case, experiment.traction),
+                            experiment.base_dir, case.name)
+            check_rig_on_terrain(rig, build_terrain(rig.terrain))
+        except ConfigError as exc:
+            key = exc.path.removeprefix("rig.")
+            if key in ("slips", "settle_travel_m", "average_travel_m", "pass_spacing_m"):
+                raise ConfigError(f"traction.{key}", f"{str(exc).removeprefix(exc.path + ': ')} "
+                                                     f"(rig run {case.name})") from None
+            raise ConfigError("traction", f"rig run {case.name}: {exc}") from None
 
 
 def run_experiment(experiment: Experiment, out_dir: Path, end_time_s: float | None = None, progress=True) -> dict:
     from .scenario import run_scenario
 
+    scenarios = check_experiment(experiment, end_time_s)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    scenarios = setup_scenarios(experiment, end_time_s)
     runs = {}
     for k, (setup, (_, scenario)) in enumerate(scenarios.items(), 1):
         if progress:

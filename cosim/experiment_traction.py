@@ -140,6 +140,7 @@ def traction_plan(experiment, scenarios: dict, sweep: TractionSweep) -> tuple[di
     for setup, (_, scenario) in scenarios.items():
         leaders = _leaders(scenario.wheels)
         for w in scenario.wheels:
+            wheels[setup, w.wheel_id] = w
             own = contacts[setup, w.wheel_id]
             leader = leaders[w.wheel_id] if sweep.trailing_in_rut else None
             if leader is None:

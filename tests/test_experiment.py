@@ -6,9 +6,13 @@ import json
 import math
 import re
 
+import numpy as np
 import pytest
+import yaml
 
-from cosim.experiment import (NEAR_ZERO_FRACTION, compare, load_experiment, run_experiment, setup_scenarios)
+from cosim.errors import ConfigError
+from cosim.experiment import (NEAR_ZERO_FRACTION, check_experiment, compare, load_experiment, run_experiment,
+                              setup_scenarios)
 from cosim.experiment_traction import TractionSweep, rig_data, traction_plan
 from cosim.rig import parse_rig
 
@@ -187,3 +191,134 @@ def test_rig_files_are_built_from_the_scenario(experiment):
     assert spec.vertical_load_N == pytest.approx(50.0 * LUNAR_G / 2) and spec.passes == 2
     assert len(plan) == len(SETUPS) * len(WHEELS)
 
+
+
+# -- bad experiment files: one line naming the file and the key, found before anything runs ----------------------
+GOOD_SETUPS = {"A": {"front": {"type": "bekker"}}, "B": {"front": {"type": "scm"}, "rear": {"type": "bekker"}}}
+WINDOWS = {"flat_travel_m": [0.1, 0.2], "slope_last_s": 1.0}
+
+
+def write_experiment(folder, text=None, scenario=None, **keys):
+    """An experiment file in ``folder`` (YAML ``text`` as is, or the mapping of ``keys`` over good defaults), and
+    next to it scenario.yaml: the paper rover, or ``scenario`` (YAML text)."""
+    (folder / "scenario.yaml").write_text(scenario if scenario is not None else
+                                          (EXAMPLES / "paper_rover.yaml").read_text())
+    data = {"scenario": "scenario.yaml", "setups": GOOD_SETUPS, "windows": WINDOWS, **keys}
+    path = folder / "experiment.yaml"
+    path.write_text(text if text is not None else yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def load_error(path) -> ConfigError:
+    with pytest.raises(ConfigError) as info:
+        load_experiment(path)
+    assert "\n" not in str(info.value), str(info.value)
+    return info.value
+
+
+def test_yaml_error_in_the_experiment_file(tmp_path):
+    error = load_error(write_experiment(tmp_path, text="scenario: scenario.yaml\nsetups: [\n"))
+    assert "not valid YAML (line 3" in str(error)
+
+
+def test_duplicate_key_in_the_experiment_file(tmp_path):
+    error = load_error(write_experiment(tmp_path, text="scenario: scenario.yaml\nscenario: other.yaml\n"))
+    assert "duplicate key 'scenario'" in str(error) and "line 2" in str(error)
+
+
+def test_yaml_error_in_the_scenario_names_that_file(tmp_path):
+    error = load_error(write_experiment(tmp_path, scenario="rover: {wheels: [\n"))
+    assert error.path == "scenario" and "scenario.yaml: not valid YAML" in str(error)
+
+
+def test_scenario_that_is_a_list(tmp_path):
+    error = load_error(write_experiment(tmp_path, scenario="- rover\n- terrain\n"))
+    assert error.path == "scenario" and "scenario.yaml: <top level>: expected a mapping, got a list" in str(error)
+
+
+def test_scenario_with_an_error_names_its_key(tmp_path):
+    scenario = (EXAMPLES / "paper_rover.yaml").read_text().replace("chassis_mass_kg: 46.0", "chassis_mass_kg: -46.0")
+    error = load_error(write_experiment(tmp_path, scenario=scenario))
+    assert "scenario.yaml: rover.chassis_mass_kg: must be > 0" in str(error)
+
+
+@pytest.mark.parametrize("setups, path, fragment", [
+    ({}, "setups", "non-empty mapping"),
+    ([{"front": {"type": "scm"}}], "setups", "expected a mapping, got a list"),
+    ({"A": [{"type": "scm"}]}, "setups.A", "expected a mapping, got a list"),
+    ({"A": {"front": "scm"}}, "setups.A.front", "expected a mapping, got a string"),
+    ({"A": {"front": {"type": "bekker"}}, "B": {"front": {"type": "scmm"}}}, "setups.B.front.type", "'scmm'"),
+    ({"A": {"front": {"type": "penalty", "stifness_N_per_m": 1.0}}}, "setups.A.front.stifness_N_per_m",
+     "unknown key"),
+    ({"A": {"front": {"type": "penalty", "stiffness_N_per_m": -1.0}}}, "setups.A.front.stiffness_N_per_m",
+     "must be > 0"),
+    ({"A": {"middle": {"type": "scm"}}}, "setups.A.middle", "no wheel 'middle'"),
+], ids=["empty", "list", "setup-list", "contact-string", "bad-tier-in-B", "typo", "negative", "no-wheel"])
+def test_bad_setups_are_named_by_the_experiment_key_path(tmp_path, setups, path, fragment):
+    experiment_path = write_experiment(tmp_path, setups=setups)
+    with pytest.raises(ConfigError) as info:
+        check_experiment(load_experiment(experiment_path))
+    assert info.value.path == path and fragment in str(info.value), str(info.value)
+
+
+def test_end_time_that_is_no_whole_number_of_steps(tmp_path):
+    error = load_error(write_experiment(tmp_path, end_time_s=1.0005))
+    assert error.path == "end_time_s" and "whole number of communication steps" in str(error)
+
+
+def test_bad_input_stops_the_experiment_before_any_setup_runs(tmp_path):
+    """A height map with a NaN (found only when the first run built its terrain) and a rig settling shorter
+    than its load ramp (found only by the traction check, after every setup ran): both before anything runs."""
+    heights = np.zeros((201, 21))
+    heights[3, 4] = np.nan
+    np.save(tmp_path / "map.npy", heights)
+    scenario = yaml.safe_load((EXAMPLES / "paper_rover.yaml").read_text())
+    scenario["terrain"] = {"type": "height_map", "file": "map.npy", "spacing_m": 0.02, "origin_m": [0.0, -0.2]}
+    path = write_experiment(tmp_path, scenario=yaml.safe_dump(scenario))
+    with pytest.raises(ConfigError) as info:
+        run_experiment(load_experiment(path), tmp_path / "out", end_time_s=0.01, progress=False)
+    assert info.value.path == "terrain.file" and "NaN" in str(info.value)
+    path = write_experiment(tmp_path, traction={"settle_travel_m": 0.001, "trailing_in_rut": False})
+    with pytest.raises(ConfigError) as info:
+        run_experiment(load_experiment(path), tmp_path / "out", end_time_s=0.01, progress=False)
+    assert info.value.path == "traction.settle_travel_m" and "load ramp" in str(info.value)
+    assert not (tmp_path / "out").exists()
+
+
+def test_traction_on_fresh_soil_only_plans_single_passes(tmp_path):
+    experiment = load_experiment(write_experiment(tmp_path, traction={"trailing_in_rut": False}))
+    cases, plan = traction_plan(experiment, setup_scenarios(experiment), experiment.traction)
+    assert all(len(case.contacts) == 1 for case in cases.values()) and set(cases) == {"bekker", "scm"}
+    assert [(p.setup, p.wheel, p.case, p.leader) for p in plan] == [
+        ("A", "front", "bekker", None), ("A", "rear", "bekker", None),
+        ("B", "front", "scm", None), ("B", "rear", "bekker", None)]
+
+
+# -- cosim validate / run on an experiment file -----------------------------------------------------------------
+def test_cosim_validate_checks_every_setup_and_says_ok_in_one_line(tmp_path, capsys):
+    from cosim.cli import main
+
+    path = write_experiment(tmp_path)
+    assert main(["validate", str(path)]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert len(out) == 1 and out[0].startswith(f"{path}: ok (experiment experiment: 2 setups"), out
+    assert "A [front=bekker, rear=bekker]" in out[0] and "B [front=scm, rear=bekker]" in out[0], out
+
+
+def test_cosim_validate_names_the_bad_setup(tmp_path, capsys):
+    from cosim.cli import main
+
+    path = write_experiment(tmp_path, setups={**GOOD_SETUPS, "B": {"front": {"type": "scmm"}}})
+    assert main(["validate", str(path)]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith(f"error: {path}: setups.B.front.type: unknown value 'scmm'"), err
+
+
+def test_cosim_run_on_an_experiment_file_says_how_to_run_it(tmp_path, capsys):
+    from cosim.cli import main
+
+    path = write_experiment(tmp_path)
+    assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and f"an experiment file: run it with `cosim experiment {path}`" in err[0], err
+    assert not (tmp_path / "out").exists()
