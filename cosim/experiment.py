@@ -111,6 +111,9 @@ def load_experiment(path) -> Experiment:
 def parse_experiment(data, path: Path) -> Experiment:
     """Check an experiment mapping read from ``path`` (its scenario is found relative to it)."""
     top = _Section(data, "")
+    if not is_experiment_data(data):
+        raise ConfigError("scenario", "missing required field: not an experiment file (it has neither scenario nor "
+                                      "setups); a rover scenario runs with `cosim run`, a rig file with `cosim rig`")
     scenario_path = path.parent / top.string("scenario")
     base = _load_base_scenario(scenario_path)
     setups = _read_setups(top.section("setups", required=True), scenario_path.parent)

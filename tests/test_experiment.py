@@ -261,6 +261,11 @@ def test_bad_setups_are_named_by_the_experiment_key_path(tmp_path, setups, path,
     assert info.value.path == path and fragment in str(info.value), str(info.value)
 
 
+def test_a_scenario_given_as_experiment_says_which_command_runs_it():
+    error = load_error(EXAMPLES / "paper_rover.yaml")
+    assert error.path == "scenario" and "not an experiment file" in str(error) and "`cosim run`" in str(error)
+
+
 def test_end_time_that_is_no_whole_number_of_steps(tmp_path):
     error = load_error(write_experiment(tmp_path, end_time_s=1.0005))
     assert error.path == "end_time_s" and "whole number of communication steps" in str(error)
