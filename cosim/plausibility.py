@@ -230,16 +230,15 @@ class PlausibilityGuard:
     """
 
     def __init__(self, terrain, radii_m: dict[str, float], policies: dict[str, str] | None = None,
-                 initial_warnings=(), every_steps: int = CHECK_EVERY_STEPS):
+                 initial_warnings=()):
         self.terrain, self.radii_m = terrain, dict(radii_m)
         self.policies = {**CHECKS, **(policies or {})}
-        self.every_steps = every_steps
         self.warnings: list[str] = list(initial_warnings)
         self._warned: set[tuple[str, str]] = set()
         self._log = logging.getLogger("cosim")
 
     def on_step(self, n, t_s, states, results, master) -> None:
-        if n % self.every_steps:
+        if n % CHECK_EVERY_STEPS:
             return
         for state, result in zip(states, results):
             self._check_wheel(t_s, state, result)
