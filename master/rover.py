@@ -28,8 +28,8 @@ counter; the callback checks that Exudyn's time agrees.
 """
 from __future__ import annotations
 
-import functools
 import contextlib
+import functools
 import logging
 import math
 import os
