@@ -7,6 +7,7 @@ The default run sends a few signals; ``-m slow`` sends 20 of each kind to each s
 from __future__ import annotations
 
 import json
+import os
 import random
 import signal
 import subprocess
@@ -20,6 +21,8 @@ import pytest
 import yaml
 
 from conftest import example
+from cosim import cli
+from cosim.interrupt import stop_on_signals
 
 ROOT = Path(__file__).resolve().parents[1]
 EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
@@ -148,3 +151,30 @@ def test_a_rig_run_stops_with_its_point_saved(tmp_path):
     assert run_dir == tmp_path / "out" / "scm" / "s0.20"
     assert_interrupted_run_is_complete(code, stderr, run_dir, signal.SIGTERM)
     assert the_one_line(stderr).startswith("error: rig.yaml: interrupted by SIGTERM")
+
+
+def test_the_first_signal_is_noted_a_second_raises_at_once():
+    before = signal.getsignal(signal.SIGINT)
+    with stop_on_signals() as pending:
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.01)  # the handler runs between bytecodes
+        assert (pending.signal_name, pending.exit_code) == ("SIGTERM", 143)
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1.0)
+        assert (pending.signal_name, pending.exit_code) == ("SIGINT", 130)
+    assert signal.getsignal(signal.SIGINT) is before
+
+
+def test_a_signal_after_the_last_step_still_says_so_and_exits_143(monkeypatch, capsys):
+    def finished_run(args):
+        os.kill(os.getpid(), signal.SIGTERM)  # noted by cosim's handler, so the process lives on
+        time.sleep(0.01)
+        return 0
+
+    monkeypatch.setitem(cli.COMMANDS, "run", finished_run)
+    before = signal.getsignal(signal.SIGTERM)
+    assert cli.main(["run", "rover.yaml"]) == 143
+    line = the_one_line(capsys.readouterr().err)
+    assert line == "error: rover.yaml: SIGTERM received after the run completed; its results are complete"
+    assert signal.getsignal(signal.SIGTERM) is before
