@@ -17,20 +17,24 @@ HANDLED = (signal.SIGINT, signal.SIGTERM)
 
 
 class _Pending:
+    """The signal the handler noted (None: none yet) and its exit code, 128 + its number."""
+
     signal_name: str | None = None
     exit_code: int = 0
 
     def note(self, signum, frame) -> None:
-        if self.signal_name is not None:
-            self._record(signum)
-            raise KeyboardInterrupt(self.signal_name)
+        """The handler: the first signal is noted, a second one stops at once."""
+        second = self.signal_name is not None
         self._record(signum)
+        if second:
+            raise KeyboardInterrupt(self.signal_name)
 
     def _record(self, signum) -> None:
         self.signal_name, self.exit_code = signal.Signals(signum).name, 128 + signum
 
     def error(self, t_s: float | None = None) -> Interrupted:
-        return Interrupted(self.signal_name or "SIGINT", self.exit_code or 128 + signal.SIGINT, t_s)
+        """The noted signal as an error (only once one was noted)."""
+        return Interrupted(self.signal_name, self.exit_code, t_s)
 
     def clear(self) -> None:
         self.signal_name, self.exit_code = None, 0

@@ -186,7 +186,8 @@ def run_scenario(scenario: Scenario, out_dir=None, progress: bool = True, extra_
 
 
 def run_logged(out_dir, intro: str, assemble, progress: bool = True, extra_observers=()) -> dict:
-    """Assemble (``assemble() -> RunParts``) and run, logging both into ``out_dir/run.log``."""
+    """Assemble (``assemble() -> RunParts``) and run, logging both into ``out_dir/run.log``; an earlier run's
+    files in ``out_dir`` are first moved into ``previous/<time>/`` (cosim.run_folder says why)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     previous = move_earlier_results(out, RUN_OUTPUTS)  # before run.log is opened: it would truncate the earlier one
@@ -215,7 +216,12 @@ def run_logged(out_dir, intro: str, assemble, progress: bool = True, extra_obser
 
 
 def run_parts(parts: RunParts, out: Path, progress: bool = True, extra_observers=()) -> dict:
-    """Run assembled parts: the CSV, terrain snapshots and summary.json in ``out`` (also when it fails)."""
+    """Run assembled parts: the CSV, terrain snapshots and summary.json in ``out``.
+
+    summary.json is written however the run ends: status ``ok``, ``failed`` (the error) or ``interrupted``
+    (the signal and the time). A result file that cannot be written (full disk, I/O error) stops the run with
+    an OutputError naming the file and the time; what is on disk stays, and summary.json is still tried.
+    """
     sim, terrain, master, slaves = parts.simulation, parts.terrain, parts.master, parts.slaves
     recorder = CsvRecorder(out / "timeseries.csv", master.wheel_ids,
                            {s.wheel_id: s.diagnostic_names for s in slaves}, sim.n_steps, sim.record_every_steps)
