@@ -346,10 +346,10 @@ def main(argv=None) -> int:
             if PENDING.signal_name is None:  # not caused by a signal: a bug, keep its traceback
                 raise
             return _report(_source(args), exc)
-    if PENDING.signal_name is not None and code == 0:  # arrived after the last step: the results are complete
-        print(f"error: {_source(args)}: {PENDING.signal_name} received after the run completed; its results are "
-              f"complete", file=sys.stderr)
-        return PENDING.exit_code
+        if PENDING.signal_name is not None and code == 0:  # arrived after the last step: the results are complete
+            print(f"error: {_source(args)}: {PENDING.signal_name} received after the run completed; its results are "
+                  f"complete", file=sys.stderr)
+            return PENDING.exit_code
     return code
 
 

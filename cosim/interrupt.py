@@ -45,7 +45,8 @@ PENDING = _Pending()
 
 @contextlib.contextmanager
 def stop_on_signals():
-    """Within the block, SIGINT and SIGTERM set ``PENDING``; the previous handlers come back afterwards."""
+    """Within the block, SIGINT and SIGTERM set ``PENDING``; afterwards the previous handlers come back and the
+    noted signal is forgotten (a later run in the same process must not stop on it)."""
     previous = {s: signal.signal(s, PENDING.note) for s in HANDLED}
     PENDING.clear()
     try:
@@ -53,3 +54,4 @@ def stop_on_signals():
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
+        PENDING.clear()

@@ -1,8 +1,9 @@
 """Plots of a run folder: ``run_plots.png`` (per wheel load, sinkage, slip, and the speeds, against time) and,
 with ``cosim plot RUN_DIR``, ``terrain_final.png`` again from ``terrain_end.npz``.
 
-Every run draws them at its end from what is on disk, also when it failed or was interrupted; a plot that
-fails leaves ``<name>.error.txt`` instead and never hides the run's own result.
+Every run draws them at its end from what is on disk, also when it failed (after summary.json is written and
+outside the timed run); a plot that fails leaves ``<name>.error.txt`` instead and never hides the run's own
+result. A run stopped by a signal draws none (it should end promptly); ``cosim plot RUN_DIR`` draws them.
 """
 from __future__ import annotations
 
@@ -54,22 +55,15 @@ class Timeseries:
         return np.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
 
 
-class RunPlots:
-    """Observer: draws run_plots.png when the run ends (after the CSV recorder has closed the file)."""
-
-    def __init__(self, out_dir, name: str):
-        self.out, self.name = Path(out_dir), name
-        self.files: list[str] = []
-
-    def on_step(self, n, t_s, states, results, master):
-        pass
-
-    def close(self, error):
-        status = "ok" if error is None else f"stopped: {error or type(error).__name__}"
-        try:
-            self.files.append(plot_run(self.out, f"{self.name} ({status})").name)
-        except Exception as exc:  # a plot must never hide the run's own result or error
-            (self.out / f"{RUN_PLOTS}.error.txt").write_text(f"run plots failed: {exc}\n")
+def draw_run_plots(out_dir, title: str) -> list[str]:
+    """run_plots.png at the end of a run (its name, or none and a ``.error.txt`` note: a plot never hides
+    the run's own result or error)."""
+    out = Path(out_dir)
+    try:
+        return [plot_run(out, title).name]
+    except Exception as exc:
+        (out / f"{RUN_PLOTS}.error.txt").write_text(f"run plots failed: {exc}\n")
+        return []
 
 
 def plot_run(run_dir, title: str | None = None) -> Path:

@@ -19,7 +19,7 @@ from .config import Scenario, SimulationSettings, TerrainSpec
 from .errors import ConfigError, Interrupted, OutputError
 from .interrupt import PENDING
 from .orchestrator import FixedStepOrchestrator
-from .plots import RunPlots
+from .plots import draw_run_plots
 from .plausibility import PlausibilityGuard
 from .recorder import CsvRecorder, ProgressBar
 from .run_folder import RUN_OUTPUTS, move_earlier_results
@@ -229,8 +229,7 @@ def run_parts(parts: RunParts, out: Path, progress: bool = True, extra_observers
     motion = _ChassisMotion(sim.n_steps, sim.record_every_steps)
     snapshots = TerrainSnapshots(terrain, out, sim.n_steps,
                                  int(round(parts.terrain_snapshot_every_s / sim.communication_step_s)), sim.t0_s)
-    plots = RunPlots(out, parts.name)  # closed after the recorder: it reads the finished CSV
-    observers = [clock, recorder, motion, snapshots, plots, *parts.observers, *extra_observers]
+    observers = [clock, recorder, motion, snapshots, *parts.observers, *extra_observers]
     if progress:
         observers.append(ProgressBar(sim.n_steps, sim.end_time_s))
     orchestrator = FixedStepOrchestrator(master, slaves, terrain, sim.communication_step_s, sim.n_steps,
@@ -269,8 +268,7 @@ def run_parts(parts: RunParts, out: Path, progress: bool = True, extra_observers
             "wheels": {wheel_id: {"contact": kind, **{f"mean_{k}": v for k, v in means[wheel_id].items()}}
                        for wheel_id, kind in parts.contacts.items()},
             "motion": motion.summary(),
-            "outputs": {"timeseries": "timeseries.csv", "log": "run.log", "terrain": snapshots.files,
-                        "plots": plots.files},
+            "outputs": {"timeseries": "timeseries.csv", "log": "run.log", "terrain": snapshots.files, "plots": []},
             "terrain": {"shape": list(terrain.shape), "spacing_m": terrain.spacing_m,
                         "memory_bytes": terrain.memory_bytes, "volume_change_m3": terrain.volume_m3() - initial_volume},
             "versions": _versions(),
@@ -279,7 +277,20 @@ def run_parts(parts: RunParts, out: Path, progress: bool = True, extra_observers
         }
         summary = _finite_or_null(summary)
         _write_summary(out / "summary.json", summary, error)
+        _draw_plots(out, snapshots, summary, error)
     return summary
+
+
+def _draw_plots(out: Path, snapshots: TerrainSnapshots, summary: dict, error) -> None:
+    """The PNGs, after summary.json and outside the timed run (a slow plot must not cost the summary); then
+    summary.json again, listing them. After a signal none: the run should end promptly."""
+    if _interrupted(error):
+        logging.getLogger("cosim").info("plots not drawn after a signal; `cosim plot %s` draws them", out)
+        return
+    status = "ok" if error is None else f"stopped: {summary['error']}"
+    summary["outputs"]["plots"] = draw_run_plots(out, f"{summary['scenario']} ({status})")
+    summary["outputs"]["terrain"] += snapshots.plot()
+    _write_summary(out / "summary.json", summary, error)
 
 
 def _interrupted(error) -> bool:

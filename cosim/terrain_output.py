@@ -51,11 +51,16 @@ class TerrainSnapshots:
 
     def close(self, error):
         self.save("terrain_end.npz", self.last_time_s)
+
+    def plot(self) -> list[str]:
+        """terrain_final.png (its name, or none and a ``.error.txt`` note: a plot never hides the run's result)."""
         try:
-            self.files.append(plot_final_terrain(self.terrain, self.out / "terrain_final.png", self.tracks(),
-                                                 self.last_time_s).name)
-        except Exception as exc:  # a plot must never hide the run's own result or error
+            name = plot_final_terrain(self.terrain, self.out / "terrain_final.png", self.tracks(), self.last_time_s).name
+        except Exception as exc:
             (self.out / "terrain_final.png.error.txt").write_text(f"terrain plot failed: {exc}\n")
+            return []
+        self.files.append(name)
+        return [name]
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ from matplotlib.collections import QuadMesh
 from conftest import EXAMPLES, flat_rover, run
 from cosim.cli import main
 from cosim.errors import SimulationError
-from cosim.plots import RUN_PLOTS, RunPlots, Timeseries, run_figure, wheel_tracks
+from cosim.plots import RUN_PLOTS, Timeseries, draw_run_plots, run_figure, wheel_tracks
 from cosim.terrain_output import TerrainGrid, Track, load_terrain, terrain_figure
 from test_cli import cosim
 
@@ -96,9 +96,7 @@ def test_a_failed_run_plots_what_is_on_disk(tmp_path):
 
 
 def test_a_plot_failure_leaves_a_note_not_an_error(tmp_path):
-    plots = RunPlots(tmp_path, "name")  # no timeseries.csv here: the plot fails
-    plots.close(None)
-    assert plots.files == []
+    assert draw_run_plots(tmp_path, "name") == []  # no timeseries.csv here: the plot fails
     note = (tmp_path / f"{RUN_PLOTS}.error.txt").read_text()
     assert note.startswith("run plots failed:") and "timeseries.csv" in note
 

@@ -164,6 +164,7 @@ def test_the_first_signal_is_noted_a_second_raises_at_once():
             time.sleep(1.0)
         assert (pending.signal_name, pending.exit_code) == ("SIGINT", 130)
     assert signal.getsignal(signal.SIGINT) is before
+    assert pending.signal_name is None  # forgotten: a later run in this process must not stop on it
 
 
 def test_a_signal_after_the_last_step_still_says_so_and_exits_143(monkeypatch, capsys):
