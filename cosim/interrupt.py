@@ -4,7 +4,8 @@ Why not Python's default KeyboardInterrupt: raised while a numba kernel or Exudy
 surfaces as a numba ``SystemError`` or a solver failure, and summary.json loses the cause. Here the
 orchestrator reads ``PENDING.signal_name`` once per communication step and raises ``Interrupted`` from
 plain Python, so the CSV is closed, the terrain saved and summary.json says ``interrupted``. A second
-signal while the first is pending raises KeyboardInterrupt at once, so a hung run can still be stopped.
+signal before the run has acted on the first raises KeyboardInterrupt at once, so a hung run can still be
+stopped; once the run is saving its results, further signals are only noted.
 """
 from __future__ import annotations
 
@@ -21,13 +22,20 @@ class _Pending:
 
     signal_name: str | None = None
     exit_code: int = 0
+    stopping = False  # the run has acted on the signal and is saving its results
 
     def note(self, signum, frame) -> None:
-        """The handler: the first signal is noted, a second one stops at once."""
+        """The handler: the first signal is noted; a second one stops at once, unless the run is already
+        saving its results (interrupting that would lose them; it takes a moment)."""
         second = self.signal_name is not None
         self._record(signum)
-        if second:
+        if second and not self.stopping:
             raise KeyboardInterrupt(self.signal_name)
+
+    def stop(self, t_s: float) -> Interrupted:
+        """The run acts on the noted signal at t_s: the error to raise; later signals are only noted."""
+        self.stopping = True
+        return self.error(t_s)
 
     def _record(self, signum) -> None:
         self.signal_name, self.exit_code = signal.Signals(signum).name, 128 + signum
@@ -37,7 +45,7 @@ class _Pending:
         return Interrupted(self.signal_name, self.exit_code, t_s)
 
     def clear(self) -> None:
-        self.signal_name, self.exit_code = None, 0
+        self.signal_name, self.exit_code, self.stopping = None, 0, False
 
 
 PENDING = _Pending()

@@ -99,7 +99,7 @@ class FixedStepOrchestrator:
     def macro_step(self, n: int) -> None:
         t = self.time(n)
         if PENDING.signal_name is not None:  # SIGINT/SIGTERM noted by cosim.interrupt: stop here, in plain Python
-            raise PENDING.error(t)
+            raise PENDING.stop(t)
         states = self.master.wheel_states(t)
         self._check_on_terrain(states, t)
         results = [proxy.do_step(t, self.step_s, state) for proxy, state in zip(self.slaves, states)]

@@ -96,6 +96,8 @@ def published_soil_ranges() -> tuple[dict[str, tuple[float, float]], str]:
         if field_name in _TABLE1_KEYS:
             values.append(getattr(table1, field_name))
         ranges[field_name] = (min(values), max(values))
+    # c = 0 is the usual idealisation of a dry sand (Wong's sands have ~1 kPa): not a slip worth a warning
+    ranges["cohesion_Pa"] = (0.0, ranges["cohesion_Pa"][1])
     sources = list(dict.fromkeys(_short_source(s["source"]) for s in soils))
     about = (f"the {len(soils)} published soils in {SOILS_FILE_NAME} ({', '.join(sources)}) and the seed paper's "
              f"Table 1")

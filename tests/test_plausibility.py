@@ -130,6 +130,14 @@ def test_a_wheel_soil_override_warns_at_its_own_key(scm_rover):
     assert warning.startswith("rover.wheels[1].contact.soil.k_phi_N_per_m_n2: k_phi_N_per_m_n2 = 29.85 is outside ")
 
 
+def test_a_cohesionless_sand_does_not_warn_but_a_cohesion_in_the_wrong_unit_does(scm_rover):
+    scm_rover["terrain"]["soil"] = {"preset": "paper_table1", "cohesion_Pa": 0}  # the dry-sand idealisation
+    assert _parse(scm_rover).warnings == ()
+    scm_rover["terrain"]["soil"] = {"preset": "paper_table1", "cohesion_Pa": 2.0e6}  # MPa for kPa
+    (warning,) = _parse(scm_rover).warnings
+    assert warning.startswith("terrain.soil.cohesion_Pa: cohesion_Pa = 2e+06 is outside 0 to ")
+
+
 @pytest.mark.parametrize("soil_id", sorted(soil_presets()))
 def test_every_preset_soil_is_within_the_published_range(scm_rover, soil_id):
     scm_rover["terrain"]["soil"] = {"preset": soil_id}

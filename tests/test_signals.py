@@ -167,6 +167,17 @@ def test_the_first_signal_is_noted_a_second_raises_at_once():
     assert pending.signal_name is None  # forgotten: a later run in this process must not stop on it
 
 
+def test_once_the_run_is_saving_its_results_a_second_signal_is_only_noted():
+    with stop_on_signals() as pending:
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.01)
+        error = pending.stop(1.25)  # what the orchestrator raises at its next step
+        assert "SIGTERM" in str(error) and "t=1.25 s" in str(error)
+        os.kill(os.getpid(), signal.SIGINT)  # would interrupt the saving: noted, not raised
+        time.sleep(0.05)
+        assert (pending.signal_name, pending.exit_code) == ("SIGINT", 130)
+
+
 def test_a_signal_after_the_last_step_still_says_so_and_exits_143(monkeypatch, capsys):
     def finished_run(args):
         os.kill(os.getpid(), signal.SIGTERM)  # noted by cosim's handler, so the process lives on
