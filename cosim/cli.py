@@ -94,7 +94,7 @@ def _experiment(args) -> int:
     out = None
     try:
         experiment = load_experiment(args.experiment)
-        check_experiment(experiment, args.end_time)  # bad input found before an earlier report is moved aside
+        _print_experiment_warnings(check_experiment(experiment, args.end_time))  # before an earlier report moves
         out = Path(args.out or f"results/{experiment.name}")
         with _claimed_out_dir(out, "--out", EXPERIMENT_OUTPUTS):
             result = run_experiment(experiment, out, args.end_time, progress=not args.quiet)
@@ -121,6 +121,7 @@ def _validate_experiment(path, data) -> int:
 
     experiment = parse_experiment(data, Path(path))
     scenarios = check_experiment(experiment)
+    _print_experiment_warnings(scenarios)
     simulation = scenarios[experiment.reference][1].simulation
     traction = "no traction check" if experiment.traction is None else \
         f"traction check at {len(experiment.traction.slips)} slips"
@@ -129,6 +130,11 @@ def _validate_experiment(path, data) -> int:
           f"{experiment.reference}; {simulation.n_steps} steps of {simulation.communication_step_s:g} s each; "
           f"{traction})")
     return 0
+
+
+def _print_experiment_warnings(scenarios) -> None:
+    """Each setup's input warnings, once each (the setups share the base scenario's terrain and soil)."""
+    _print_warnings(dict.fromkeys(w for _, scenario in scenarios.values() for w in scenario.warnings))
 
 
 def _contacts(scenario) -> str:
@@ -156,6 +162,7 @@ def _rig(args) -> int:
     out = None
     try:
         rig = load_rig(args.rig)
+        _print_warnings(rig.warnings)
         out = args.out or rig.output_dir
         with _claimed_out_dir(out, "--out" if args.out else "output.dir", RIG_OUTPUTS):
             rows = run_rig(rig, out, progress=not args.quiet)

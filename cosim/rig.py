@@ -393,11 +393,13 @@ def _run_point(rig: RigSpec, point: RigPoint, out: Path, progress: bool) -> dict
 def run_rig(rig: RigSpec, out_dir, progress: bool = False) -> list[dict]:
     """Every run of the file into ``out_dir/<tier>/<point>/``; rig.csv and rig.json after each, then the plot."""
     from .rig_report import plot_rig_curves, plot_rig_passes, write_rig_tables
+    from .run_folder import RIG_OUTPUTS, move_earlier_results
     from .scenario import build_terrain
 
     check_rig_on_terrain(rig, build_terrain(rig.terrain))  # every run, before the first one starts
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    move_earlier_results(out, RIG_OUTPUTS)  # `cosim rig` did so already; an experiment's or validation's rig not
     points = rig_points(rig)
     rows, runs = [], []
     for k, point in enumerate(points, 1):

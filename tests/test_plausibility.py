@@ -350,3 +350,25 @@ def test_the_issues_n_5_soil_warns_then_the_sinking_chassis_stops_the_run(tmp_pa
     sinking = sorted(w.split(" at t=")[0] for w in summary["warnings"] if w.startswith("sinkage_beyond_radius"))
     assert sinking == ["sinkage_beyond_radius: wheel 'front'", "sinkage_beyond_radius: wheel 'rear'"]
     assert summary["status"] == "failed" and summary["error"].startswith("chassis_in_terrain")
+
+
+def test_experiment_validation_prints_the_shared_soil_warning_once(tmp_path, capsys):
+    scenario = yaml.safe_load((ROOT / "examples" / "paper_rover.yaml").read_text())
+    scenario["terrain"]["soil"]["n"] = 5  # every setup shares this soil
+    (tmp_path / "rover.yaml").write_text(yaml.safe_dump(scenario))
+    experiment = yaml.safe_load((ROOT / "examples" / "experiment" / "paper_experiment.yaml").read_text())
+    experiment["scenario"] = "rover.yaml"
+    experiment.pop("traction", None)
+    (tmp_path / "experiment.yaml").write_text(yaml.safe_dump(experiment))
+    assert main(["validate", str(tmp_path / "experiment.yaml")]) == 0
+    warnings = [line for line in capsys.readouterr().err.splitlines() if line.startswith("warning: ")]
+    assert len(warnings) == 1 and warnings[0].startswith("warning: terrain.soil.n: n = 5 is outside")
+
+
+def test_cosim_rig_prints_the_input_warnings_before_it_runs(rig, tmp_path, capsys, monkeypatch):
+    import cosim.rig
+
+    rig["rig"]["tiers"]["bekker"] = {"type": "bekker", "soil": {"preset": "lunar_nominal_bekker", "n": 2.5}}
+    monkeypatch.setattr(cosim.rig, "run_rig", lambda *args, **kwargs: [])  # the warning, not the run
+    assert main(["rig", _write(tmp_path, rig, "rig.yaml"), "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    assert "warning: rig.tiers.bekker.soil.n: n = 2.5 is outside" in capsys.readouterr().err

@@ -330,3 +330,13 @@ def test_lunar_example_sweep(tmp_path):
         assert all(np.diff([r["dp_over_w"] for r in curve]) > 0)
         assert all(np.diff([r["torque_over_wr"] for r in curve]) > 0)
         assert all(r["wheel_load_N"] == pytest.approx(LOAD_N, rel=0.01) for r in curve)
+
+
+def test_a_rig_rerun_moves_its_earlier_tables_aside(tmp_path):
+    """As an experiment or the validation run their rigs (without the CLI's folder claim): the earlier
+    rig.csv goes to previous/<time>/, the new one holds only the new run's rows."""
+    out = tmp_path / "rig"
+    run_rig(parse_rig(rig_data(slips=[0.1, 0.3], settle_s=0.6, average_s=0.1), EXAMPLES), out)
+    run_rig(parse_rig(rig_data(slips=[0.3], settle_s=0.6, average_s=0.1), EXAMPLES), out)
+    (previous,) = (out / "previous").iterdir()
+    assert len(pd.read_csv(previous / "rig.csv")) == 2 and len(pd.read_csv(out / "rig.csv")) == 1
