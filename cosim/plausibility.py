@@ -214,10 +214,11 @@ def deepest_below_surface(heights, x_min, y_min, spacing, points):
 
 
 # The guarded conditions are states that last (a wheel fallen through the soil, a flipped chassis, a sign
-# convention, a sinkage past the radius), not events of one step: looking every 10th step finds them within
-# 10 steps at a tenth of the cost (measured 35 us per look at two to four wheels and the chassis: about 1 % of
-# a paper-rover step at one look per 10 steps).
-CHECK_EVERY_STEPS = 10
+# convention, a sinkage past the radius), not events of one step: looking every 50th step (50 ms at 1 ms)
+# finds them long before a result means anything, at a fiftieth of the cost (measured about 95 us per look
+# at the paper rover's two wheels and chassis in a run: 9 us per step, 5 % of its macro step, when looking
+# every 10th step).
+CHECK_EVERY_STEPS = 50
 # "no contact": a force this small (N) is no force; any working contact with the centre below the surface
 # carries the wheel with many newtons
 _NO_FORCE_N = 1e-6

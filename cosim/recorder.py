@@ -51,6 +51,7 @@ class CsvRecorder:
         if n % self.every and n != self.n_steps:
             return
         master_row = master.observe()
+        self.last_master_row = master_row  # for observers after this one on the same step (no second observe)
         if self._writer is None:
             self._columns = self._header(master_row)
             self._writer = csv.writer(self._file)

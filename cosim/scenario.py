@@ -104,16 +104,17 @@ class _StepClock:
 
 class _ChassisMotion:
     """The distance the chassis travelled (its path, sampled as the CSV rows are) and its latest speed;
-    nothing for masters without a chassis (the rig)."""
+    nothing for masters without a chassis (the rig). Reads the row the recorder has just written, observed
+    before this one (a second master.observe() per row cost about 6 us per step)."""
 
-    def __init__(self, n_steps: int, every_n_steps: int):
-        self.n_steps, self.every = n_steps, max(1, int(every_n_steps))
+    def __init__(self, recorder: CsvRecorder):
+        self.recorder = recorder
         self.position_m, self.distance_m, self.speed_m_per_s = None, 0.0, None
 
     def on_step(self, n, t_s, states, results, master):
-        if n % self.every and n != self.n_steps:
+        if n % self.recorder.every and n != self.recorder.n_steps:
             return
-        row = master.observe()
+        row = self.recorder.last_master_row
         if "chassis.x_m" not in row:
             return
         position = (row["chassis.x_m"], row["chassis.y_m"], row["chassis.z_m"])
@@ -226,7 +227,7 @@ def run_parts(parts: RunParts, out: Path, progress: bool = True, extra_observers
     recorder = CsvRecorder(out / "timeseries.csv", master.wheel_ids,
                            {s.wheel_id: s.diagnostic_names for s in slaves}, sim.n_steps, sim.record_every_steps)
     clock = _StepClock()
-    motion = _ChassisMotion(sim.n_steps, sim.record_every_steps)
+    motion = _ChassisMotion(recorder)  # after the recorder in the observers: it reads the recorder's row
     snapshots = TerrainSnapshots(terrain, out, sim.n_steps,
                                  int(round(parts.terrain_snapshot_every_s / sim.communication_step_s)), sim.t0_s)
     observers = [clock, recorder, motion, snapshots, *parts.observers, *extra_observers]

@@ -5,6 +5,8 @@ from __future__ import annotations
 import copy
 import json
 import logging
+import math
+import re
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -18,7 +20,7 @@ from cosim.cli import main
 from cosim.config import parse_scenario, soil_presets
 from cosim.contract import StepResult, WheelState, Wrench
 from cosim.errors import ConfigError, SimulationError
-from cosim.plausibility import CHECKS, PlausibilityGuard
+from cosim.plausibility import CHECK_EVERY_STEPS, CHECKS, PlausibilityGuard
 from cosim.rig import parse_rig
 from cosim.scenario import assemble_scenario
 from cosim.terrain import flat_terrain
@@ -218,7 +220,7 @@ def _guard(**policies):
 
 def test_a_wheel_centre_below_the_surface_without_contact_stops_naming_wheel_time_and_values():
     with pytest.raises(SimulationError) as info:
-        _guard().on_step(20, 0.02, [_state(-0.03)], [_result()], None)
+        _guard().on_step(2 * CHECK_EVERY_STEPS, 0.02, [_state(-0.03)], [_result()], None)
     assert str(info.value) == ("below_surface_no_contact: wheel 'front' at t=0.02 s: centre 0.03 m below the "
                                "terrain surface (z=-0.03 m, surface 0 m at x=1 m, y=0 m) with no contact force: the "
                                "contact lost the wheel (checks.below_surface_no_contact: stop; set it to warn or off "
@@ -234,7 +236,7 @@ def test_below_the_surface_with_contact_force_is_no_fall_through():
 def test_warn_policy_warns_once_per_wheel_and_check_and_logs(caplog):
     guard = _guard(below_surface_no_contact="warn")
     with caplog.at_level(logging.WARNING, logger="cosim"):
-        for n in (0, 10, 20):
+        for n in (0, CHECK_EVERY_STEPS, 2 * CHECK_EVERY_STEPS):
             guard.on_step(n, n * 1e-3, [_state(-0.03), _state(-0.04, "rear")], [_result(), _result()], None)
     assert guard.warnings[0] == "input: w"
     assert [w.split(" at t=")[0] for w in guard.warnings[1:]] == ["below_surface_no_contact: wheel 'front'",
@@ -244,7 +246,7 @@ def test_warn_policy_warns_once_per_wheel_and_check_and_logs(caplog):
 
 def test_off_policy_and_steps_between_looks_check_nothing():
     _guard(below_surface_no_contact="off").on_step(0, 0.0, [_state(-0.03)], [_result()], None)
-    _guard().on_step(5, 0.005, [_state(-0.03)], [_result()], None)  # looks every 10th step
+    _guard().on_step(5, 0.005, [_state(-0.03)], [_result()], None)  # looks every 50th step
 
 
 def test_sinkage_beyond_the_radius_warns():
@@ -292,26 +294,39 @@ def falling_rover(scm_rover) -> dict:
     return scm_rover
 
 
+def first_look_after(t_s: float, step_s: float = 1e-3) -> float:
+    """The guard looks every CHECK_EVERY_STEPS steps: the first look at or after t_s."""
+    every_s = CHECK_EVERY_STEPS * step_s
+    return math.ceil(t_s / every_s - 1e-9) * every_s
+
+
+# free fall from rest through a height d takes sqrt(2 d / g)
+WHEEL_FALL_S = math.sqrt(2 * 0.125 / 9.81)  # the wheel centre, R above the surface, reaches it
+CHASSIS_FALL_S = math.sqrt(2 * 0.175 / 9.81)  # the chassis bottom, 0.175 m up, reaches the surface
+
+
 def test_a_wheel_falling_through_stops_the_run_with_exit_3_and_keeps_the_results(falling_rover, tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["run", _write(tmp_path, falling_rover), "--out", str(out), "--quiet"]) == 3
     err = capsys.readouterr().err
-    # R = 0.125 m fallen after sqrt(2 R / g) = 0.16 s (the rear wheel first: the drives pitch the chassis)
-    assert "below_surface_no_contact: wheel 'rear' at t=0.16 s: centre 0.001298 m below the terrain surface" in err
+    stop_s = first_look_after(WHEEL_FALL_S)
+    assert re.search(rf"below_surface_no_contact: wheel '(front|rear)' at t={stop_s:g} s: centre [0-9.e-]+ m below "
+                     rf"the terrain surface", err), err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "failed" and "below_surface_no_contact" in summary["error"]
-    assert pd.read_csv(out / "timeseries.csv")["time_s"].iloc[-1] == pytest.approx(0.16)
+    assert pd.read_csv(out / "timeseries.csv")["time_s"].iloc[-1] == pytest.approx(stop_s)
 
 
 def test_the_chassis_check_stops_a_rover_whose_chassis_sinks_in(falling_rover, tmp_path, capsys):
     falling_rover["checks"] = {"below_surface_no_contact": "warn"}
     out = tmp_path / "out"
     assert main(["run", _write(tmp_path, falling_rover), "--out", str(out), "--quiet"]) == 3
-    # the chassis bottom is 0.175 m up: through the ground after sqrt(2 0.175 / g) = 0.19 s
-    assert "error: " in (err := capsys.readouterr().err) and "chassis_in_terrain: chassis at t=0.19 s" in err
+    err = capsys.readouterr().err
+    assert "error: " in err and f"chassis_in_terrain: chassis at t={first_look_after(CHASSIS_FALL_S):g} s" in err
     log = (out / "run.log").read_text()
-    assert "WARNING cosim: below_surface_no_contact: wheel 'front' at t=0.17 s" in log
-    assert "WARNING cosim: below_surface_no_contact: wheel 'rear' at t=0.16 s" in log
+    for wheel in ("front", "rear"):  # the drives pitch the chassis a little: the rear falls a few ms earlier
+        looks = {first_look_after(WHEEL_FALL_S + dt) for dt in (-0.005, 0.0, 0.015)}
+        assert any(f"WARNING cosim: below_surface_no_contact: wheel '{wheel}' at t={t:g} s" in log for t in looks)
 
 
 def test_warn_everything_runs_to_the_end_and_logs_each_warning_once(falling_rover, tmp_path):
@@ -322,7 +337,7 @@ def test_warn_everything_runs_to_the_end_and_logs_each_warning_once(falling_rove
     log = (out / "run.log").read_text()
     assert log.count("WARNING cosim: terrain.soil.n: n = 5 is outside") == 1
     assert log.count("below_surface_no_contact: wheel") == 2
-    assert log.count("chassis_in_terrain: chassis at t=0.19 s") == 1
+    assert log.count(f"chassis_in_terrain: chassis at t={first_look_after(CHASSIS_FALL_S):g} s") == 1
 
 
 def test_the_guard_does_not_change_the_results(scm_rover, tmp_path):
