@@ -25,6 +25,8 @@ from cosim.rig import parse_rig
 from cosim.scenario import assemble_scenario
 from cosim.terrain import flat_terrain
 
+from conftest import build_example_fmus
+
 ROOT = Path(__file__).parents[1]
 SOILS = yaml.safe_load((ROOT / "cosim" / "presets" / "soils.yaml").read_text())["soils"]
 
@@ -167,8 +169,8 @@ SHIPPED = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "examples").rglob("*.
 
 @pytest.mark.parametrize("relative", SHIPPED)
 def test_shipped_examples_validate_without_errors_or_warnings(relative, capsys):
-    if relative.startswith("examples/fmu/") and not any((ROOT / "fmus" / "build").glob("*.fmu")):
-        pytest.skip("the example FMUs are not built (cosim build-fmus)")
+    if relative.startswith("examples/fmu/"):
+        build_example_fmus()  # they point into fmus/build; skipped only where there is no C compiler
     assert main(["validate", str(ROOT / relative)]) == 0
     assert "warning" not in capsys.readouterr().err
 
