@@ -94,10 +94,11 @@ def _experiment(args) -> int:
     out = None
     try:
         experiment = load_experiment(args.experiment)
-        _print_experiment_warnings(check_experiment(experiment, args.end_time))  # before an earlier report moves
+        scenarios = check_experiment(experiment, args.end_time)  # before an earlier report is moved aside
+        _print_experiment_warnings(scenarios)
         out = Path(args.out or f"results/{experiment.name}")
         with _claimed_out_dir(out, "--out", EXPERIMENT_OUTPUTS):
-            result = run_experiment(experiment, out, args.end_time, progress=not args.quiet)
+            result = run_experiment(experiment, out, args.end_time, progress=not args.quiet, scenarios=scenarios)
     except CosimError as exc:
         return _report(args.experiment, exc, out)
     costs = result["costs_cpu_per_sim"]

@@ -235,10 +235,12 @@ def _check_traction_rigs(experiment: Experiment, scenarios: dict) -> None:
             raise ConfigError("traction", f"rig run {case.name}: {exc}") from None
 
 
-def run_experiment(experiment: Experiment, out_dir: Path, end_time_s: float | None = None, progress=True) -> dict:
+def run_experiment(experiment: Experiment, out_dir: Path, end_time_s: float | None = None, progress=True,
+                   scenarios: dict | None = None) -> dict:
+    """``scenarios``: check_experiment's result, if the caller has it (else it is checked here first)."""
     from .scenario import run_scenario
 
-    scenarios = check_experiment(experiment, end_time_s)
+    scenarios = scenarios or check_experiment(experiment, end_time_s)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     runs = {}
