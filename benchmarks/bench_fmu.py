@@ -27,11 +27,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from contact_slaves import SLAVE_TYPES  # noqa: E402
-from cosim.config import parse_scenario  # noqa: E402
+from cosim_app.config import parse_scenario  # noqa: E402
 from cosim.contract import WheelSpec, WheelState  # noqa: E402
 from cosim.fmu import FmuSlave  # noqa: E402
-from cosim.fmu_build import build_all  # noqa: E402
-from cosim.scenario import run_scenario  # noqa: E402
+from cosim_app.fmu_build import build_all  # noqa: E402
+from cosim_app.scenario import run_scenario  # noqa: E402
 from cosim.terrain import flat_terrain  # noqa: E402
 
 

@@ -37,9 +37,9 @@ def load_code(root: Path) -> SimpleNamespace:
     sys.path.insert(0, str(root))
     from contact_slaves import SLAVE_TYPES
     from contact_slaves.scm import ScmSlave
-    from cosim.config import parse_scenario
+    from cosim_app.config import parse_scenario
     from cosim.contract import WheelSpec, WheelState
-    from cosim.scenario import run_scenario
+    from cosim_app.scenario import run_scenario
     from cosim.terrain import flat_terrain
     module = sys.modules[ScmSlave.__module__].__file__
     if not Path(module).resolve().is_relative_to(root):

@@ -22,8 +22,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from contact_slaves import SLAVE_TYPES  # noqa: E402
-from cosim.config import parse_scenario  # noqa: E402
-from cosim.scenario import run_scenario  # noqa: E402
+from cosim_app.config import parse_scenario  # noqa: E402
+from cosim_app.scenario import run_scenario  # noqa: E402
 
 
 def configured(base: dict, contact: dict, sim_time_s: float, held: bool = False) -> dict:

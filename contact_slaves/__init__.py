@@ -21,7 +21,7 @@ SLAVE_TYPES = {
 
 
 def make_slave(contact_spec):
-    """A slave instance for a cosim.config.ContactSpec."""
+    """A slave instance for a cosim_app.config.ContactSpec."""
     slave_cls, params_cls = SLAVE_TYPES[contact_spec.type]
     if params_cls is None:
         return slave_cls()

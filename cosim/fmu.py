@@ -42,7 +42,6 @@ from xml.etree import ElementTree
 
 import numpy as np
 
-from .config import _Section
 from .contract import StepResult, Wrench
 from .errors import ConfigError, SimulationError
 from .slave import ContactSlave
@@ -175,7 +174,7 @@ def _read_mapping(parent, quantity):
     raw = parent.raw(quantity)
     size = _SIZES[quantity]
     if isinstance(raw, dict):
-        s = _Section(raw, parent.key_path(quantity))
+        s = parent.section(quantity)
         names = _names(s, "variables", size)
         frame = s.string("frame", "world", choices=_FRAME_CHOICES.get(quantity, ("world",)))
         option = ""

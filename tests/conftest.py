@@ -9,8 +9,8 @@ import pytest
 import yaml
 
 from contact_slaves import SLAVE_TYPES
-from cosim.config import parse_scenario
-from cosim.scenario import run_scenario
+from cosim_app.config import parse_scenario
+from cosim_app.scenario import run_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
@@ -51,7 +51,7 @@ def run_in(tmp_path):
 
 def build_example_fmus() -> None:
     """Build the FMUs into fmus/build (where the examples point), or skip where there is no C compiler."""
-    from cosim.fmu_build import FMU_SOURCES, CompilerNotFound, build_all, find_compiler
+    from cosim_app.fmu_build import FMU_SOURCES, CompilerNotFound, build_all, find_compiler
 
     try:
         find_compiler()

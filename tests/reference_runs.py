@@ -107,7 +107,7 @@ def run_case(case: str) -> dict[str, np.ndarray]:
 
 
 def _run(case: str, out: Path) -> None:
-    from cosim.cli import main
+    from cosim_app.cli import main
 
     path = EXAMPLES / f"{case}.yaml"
     if case in RIGS:
@@ -162,7 +162,7 @@ def record() -> None:
     revision = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
     dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT, capture_output=True,
                            text=True).stdout.strip()
-    from cosim.fmu_build import FMU_SOURCES, build_all
+    from cosim_app.fmu_build import FMU_SOURCES, build_all
 
     build_all(FMU_SOURCES / "build")
     for case in CASES:

@@ -7,7 +7,7 @@ from scipy.optimize import brentq
 
 from contact_slaves.bekker import (closed_form_static_sinkage, grouser_thrust, normal_load_pressure_only,
                                    wheel_arc_forces)
-from cosim.config import soil_presets
+from cosim_app.config import soil_presets
 
 from conftest import flat_rover
 

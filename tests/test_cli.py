@@ -39,7 +39,7 @@ def write(directory: Path, name: str, data) -> Path:
 
 
 def cosim(cwd: Path, *args) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)], cwd=cwd, capture_output=True,
+    return subprocess.run([sys.executable, "-m", "cosim_app.cli", *map(str, args)], cwd=cwd, capture_output=True,
                           text=True, timeout=120)
 
 

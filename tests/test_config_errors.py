@@ -9,7 +9,7 @@ import pytest
 import yaml
 
 import contact_slaves
-from cosim.config import GRAVITY_PRESETS_M_PER_S2, parse_scenario, soil_presets
+from cosim_app.config import GRAVITY_PRESETS_M_PER_S2, parse_scenario, soil_presets
 from cosim.errors import ConfigError
 
 ROOT = Path(__file__).parents[1]
@@ -275,7 +275,7 @@ def _height_map_scenario(data, directory: Path, heights) -> Path:
 
 
 def test_height_map_with_nan_is_a_config_error_naming_terrain_file(data, tmp_path):
-    from cosim.scenario import build_terrain
+    from cosim_app.scenario import build_terrain
 
     heights = np.zeros((201, 21))
     heights[7, 3] = np.nan
@@ -292,7 +292,7 @@ def test_height_map_with_nan_is_a_config_error_naming_terrain_file(data, tmp_pat
                                              (np.array([[None, 1.0], [0.0, 0.0]], dtype=object), "Python objects")],
                          ids=["1-D", "one column", "objects"])
 def test_cosim_validate_finds_a_bad_height_map(data, tmp_path, capsys, heights, reason):
-    from cosim.cli import main
+    from cosim_app.cli import main
 
     path = _height_map_scenario(data, tmp_path, heights)
     assert main(["validate", str(path)]) == 2

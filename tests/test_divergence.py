@@ -22,7 +22,7 @@ def diverged(tmp_path_factory):
     data["rover"]["wheel_defaults"]["contact"]["stiffness_N_per_m"] = 1.0e9
     folder = tmp_path_factory.mktemp("divergence")
     (folder / "stiff.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
-    proc = subprocess.run([sys.executable, "-m", "cosim.cli", "run", "stiff.yaml", "--out", "out", "--quiet"],
+    proc = subprocess.run([sys.executable, "-m", "cosim_app.cli", "run", "stiff.yaml", "--out", "out", "--quiet"],
                           cwd=folder, capture_output=True, text=True, timeout=120)
     return proc, folder / "out"
 

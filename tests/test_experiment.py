@@ -11,10 +11,10 @@ import pytest
 import yaml
 
 from cosim.errors import ConfigError
-from cosim.experiment import (NEAR_ZERO_FRACTION, check_experiment, compare, load_experiment, run_experiment,
+from cosim_app.experiment import (NEAR_ZERO_FRACTION, check_experiment, compare, load_experiment, run_experiment,
                               setup_scenarios)
-from cosim.experiment_traction import TractionSweep, rig_data, traction_plan
-from cosim.rig import parse_rig
+from cosim_app.experiment_traction import TractionSweep, rig_data, traction_plan
+from cosim_app.rig import parse_rig
 
 from conftest import EXAMPLES
 
@@ -301,7 +301,7 @@ def test_traction_on_fresh_soil_only_plans_single_passes(tmp_path):
 
 # -- cosim validate / run on an experiment file -----------------------------------------------------------------
 def test_cosim_validate_checks_every_setup_and_says_ok_in_one_line(tmp_path, capsys):
-    from cosim.cli import main
+    from cosim_app.cli import main
 
     path = write_experiment(tmp_path)
     assert main(["validate", str(path)]) == 0
@@ -311,7 +311,7 @@ def test_cosim_validate_checks_every_setup_and_says_ok_in_one_line(tmp_path, cap
 
 
 def test_cosim_validate_names_the_bad_setup(tmp_path, capsys):
-    from cosim.cli import main
+    from cosim_app.cli import main
 
     path = write_experiment(tmp_path, setups={**GOOD_SETUPS, "B": {"front": {"type": "scmm"}}})
     assert main(["validate", str(path)]) == 2
@@ -320,7 +320,7 @@ def test_cosim_validate_names_the_bad_setup(tmp_path, capsys):
 
 
 def test_cosim_run_on_an_experiment_file_says_how_to_run_it(tmp_path, capsys):
-    from cosim.cli import main
+    from cosim_app.cli import main
 
     path = write_experiment(tmp_path)
     assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 2

@@ -12,9 +12,9 @@ import pytest
 import yaml
 
 from contact_slaves import SLAVE_TYPES
-from cosim.config import parse_scenario
+from cosim_app.config import parse_scenario
 from cosim.errors import ConfigError, SimulationError
-from cosim.fmu_build import CompilerNotFound, build_all, find_compiler
+from cosim_app.fmu_build import CompilerNotFound, build_all, find_compiler
 
 from conftest import EXAMPLES, run
 
@@ -178,7 +178,7 @@ def test_cli_validate_reports_fmu_problems_as_bad_input(fmus, tmp_path):
     data["rover"]["wheel_defaults"]["contact"]["inputs"]["position"][0] = "nope"
     path = tmp_path / "bad.yaml"
     path.write_text(yaml.safe_dump(data))
-    proc = subprocess.run([sys.executable, "-m", "cosim.cli", "validate", str(path)], capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, "-m", "cosim_app.cli", "validate", str(path)], capture_output=True, text=True)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert "inputs.position[0]: FMU penalty_contact.fmu has no variable 'nope'" in proc.stderr
 
@@ -193,7 +193,7 @@ def test_fmus_are_built_from_the_sources(fmus):
 
 
 def test_build_needs_a_compiler(tmp_path, monkeypatch):
-    from cosim.fmu_build import build_fmu, source_folders
+    from cosim_app.fmu_build import build_fmu, source_folders
 
     monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
     with pytest.raises(CompilerNotFound, match="no-such-cc.*set CC"):
@@ -229,7 +229,7 @@ def test_exported_fmu_runs_in_fmpy_alone_and_matches_the_native_slave(tier, tmp_
 
     from contact_slaves import SLAVE_TYPES as TYPES
     from cosim.contract import WheelSpec, WheelState
-    from cosim.fmu_export import export_fmu
+    from cosim_app.fmu_export import export_fmu
     from cosim.terrain import ramp_terrain
 
     path = export_fmu(tier, tmp_path)

@@ -39,7 +39,7 @@ def edit_description(source, target, edit):
 
 
 def cli(*args, cwd=None, env=None):
-    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "cosim_app.cli", *map(str, args)], capture_output=True, text=True,
                           cwd=cwd, env=env)
 
 
@@ -127,7 +127,7 @@ def test_soil_mapped_to_parameters_runs_as_soil_mapped_to_inputs(fmus, tmp_path)
 
 def started_slave(data, wheel_id="front"):
     from cosim.contract import WheelSpec
-    from cosim.scenario import build_terrain
+    from cosim_app.scenario import build_terrain
 
     scenario = parse(data)
     slave = FmuSlave(scenario.wheels[0].contact.params)
@@ -287,7 +287,7 @@ def test_exported_fmu_declares_units_and_descriptions(tmp_path):
     pytest.importorskip("pythonfmu")
     from xml.etree import ElementTree
 
-    from cosim.fmu_export import export_fmu
+    from cosim_app.fmu_export import export_fmu
 
     with zipfile.ZipFile(export_fmu("bekker", tmp_path)) as fmu:
         root = ElementTree.fromstring(fmu.read("modelDescription.xml"))

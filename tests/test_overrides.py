@@ -8,7 +8,7 @@ import pytest
 import yaml
 
 from cosim.errors import ConfigError
-from cosim.overrides import apply_overrides
+from cosim_app.overrides import apply_overrides
 from conftest import example as read_example
 from test_cli import assert_one_line_error, cosim, short_scenario, write
 

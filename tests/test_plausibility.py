@@ -16,19 +16,19 @@ import pytest
 import yaml
 
 from contact_slaves import SLAVE_TYPES
-from cosim.cli import main
-from cosim.config import parse_scenario, soil_presets
+from cosim_app.cli import main
+from cosim_app.config import parse_scenario, soil_presets
 from cosim.contract import StepResult, WheelState, Wrench
 from cosim.errors import ConfigError, SimulationError
-from cosim.plausibility import CHECK_EVERY_STEPS, CHECKS, PlausibilityGuard
-from cosim.rig import parse_rig
-from cosim.scenario import assemble_scenario
+from cosim_app.plausibility import CHECK_EVERY_STEPS, CHECKS, PlausibilityGuard
+from cosim_app.rig import parse_rig
+from cosim_app.scenario import assemble_scenario
 from cosim.terrain import flat_terrain
 
 from conftest import build_example_fmus
 
 ROOT = Path(__file__).parents[1]
-SOILS = yaml.safe_load((ROOT / "cosim" / "presets" / "soils.yaml").read_text())["soils"]
+SOILS = yaml.safe_load((ROOT / "cosim_app" / "presets" / "soils.yaml").read_text())["soils"]
 
 
 def _load(relative: str) -> dict:
@@ -124,7 +124,7 @@ def test_soil_outside_the_published_range_warns_with_the_range_and_its_sources(s
     lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith("warning: ")]
     low, high = min(s["n"] for s in SOILS), max(s["n"] for s in SOILS)
     assert lines == [f"warning: terrain.soil.n: n = 5 is outside {low:g} to {high:g}, the range of the "
-                     f"{len(SOILS)} published soils in cosim/presets/soils.yaml (Wong 2008, Bekker 1969, "
+                     f"{len(SOILS)} published soils in cosim_app/presets/soils.yaml (Wong 2008, Bekker 1969, "
                      f"Ishigami et al. 2007) and the seed paper's Table 1"]
 
 
@@ -176,11 +176,11 @@ def test_shipped_examples_validate_without_errors_or_warnings(relative, capsys):
 
 
 def test_the_experiment_and_validation_soils_give_no_warnings():
-    from cosim.experiment import load_experiment
+    from cosim_app.experiment import load_experiment
 
     load_experiment(ROOT / "examples" / "experiment" / "paper_experiment.yaml")  # parses every setup's scenario
-    ding = _load("cosim/presets/validation/ding2011_smooth_wheel.yaml")["soil"]
-    from cosim.plausibility import soil_warnings
+    ding = _load("cosim_app/presets/validation/ding2011_smooth_wheel.yaml")["soil"]
+    from cosim_app.plausibility import soil_warnings
     from cosim.terrain import SoilParameters
 
     assert soil_warnings(SoilParameters(**ding), "soil") == []
@@ -383,9 +383,9 @@ def test_experiment_validation_prints_the_shared_soil_warning_once(tmp_path, cap
 
 
 def test_cosim_rig_prints_the_input_warnings_before_it_runs(rig, tmp_path, capsys, monkeypatch):
-    import cosim.rig
+    import cosim_app.rig
 
     rig["rig"]["tiers"]["bekker"] = {"type": "bekker", "soil": {"preset": "lunar_nominal_bekker", "n": 2.5}}
-    monkeypatch.setattr(cosim.rig, "run_rig", lambda *args, **kwargs: [])  # the warning, not the run
+    monkeypatch.setattr(cosim_app.rig, "run_rig", lambda *args, **kwargs: [])  # the warning, not the run
     assert main(["rig", _write(tmp_path, rig, "rig.yaml"), "--out", str(tmp_path / "out"), "--quiet"]) == 0
     assert "warning: rig.tiers.bekker.soil.n: n = 2.5 is outside" in capsys.readouterr().err

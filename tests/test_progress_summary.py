@@ -86,7 +86,7 @@ def test_first_run_says_it_compiles_later_runs_do_not(tmp_path):
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba_cache")}
 
     def run(*extra):
-        return subprocess.run([sys.executable, "-m", "cosim.cli", "run", "s.yaml", "--out", "out", *extra],
+        return subprocess.run([sys.executable, "-m", "cosim_app.cli", "run", "s.yaml", "--out", "out", *extra],
                               cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
 
     first, second = run(), run()

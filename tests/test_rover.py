@@ -77,9 +77,9 @@ def test_torque_drive_mode_applies_the_given_torque(run_in):
 def test_wheel_states_from_coordinates_match_exudyn_outputs():
     """master.rover reads poses from the system coordinates; check against Exudyn's own node outputs."""
     from contact_slaves import SLAVE_TYPES
-    from cosim.config import parse_scenario
+    from cosim_app.config import parse_scenario
     from cosim.orchestrator import FixedStepOrchestrator
-    from cosim.scenario import build_master, build_slaves, build_terrain
+    from cosim_app.scenario import build_master, build_slaves, build_terrain
 
     out = exu.OutputVariableType
     for planar in (False, True):
@@ -119,14 +119,14 @@ def test_gravity_presets_set_the_wheel_loads(run_in, preset, g):
 
 def test_every_example_validates():
     from contact_slaves import SLAVE_TYPES
-    from cosim.config import load_scenario
+    from cosim_app.config import load_scenario
 
     build_example_fmus()  # the FMU examples use fmus/build, as after `cosim build-fmus`
 
-    from cosim.experiment import load_experiment, setup_scenario
-    from cosim.config import parse_scenario
-    from cosim.rig import check_rig_on_terrain, load_rig
-    from cosim.scenario import build_terrain
+    from cosim_app.experiment import load_experiment, setup_scenario
+    from cosim_app.config import parse_scenario
+    from cosim_app.rig import check_rig_on_terrain, load_rig
+    from cosim_app.scenario import build_terrain
 
     files = sorted(EXAMPLES.rglob("*.yaml"))
     assert len(files) >= 4

@@ -16,15 +16,15 @@ import pytest
 import yaml
 
 from conftest import example, flat_rover, run
-from cosim import cli
+from cosim_app import cli
 from cosim.errors import ConfigError
-from cosim.run_folder import LOCK_NAME, PREVIOUS_DIR, claimed_folder, move_earlier_results
+from cosim_app.run_folder import LOCK_NAME, PREVIOUS_DIR, claimed_folder, move_earlier_results
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def cosim(cwd: Path, *args, **kwargs) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)], cwd=cwd, capture_output=True,
+    return subprocess.run([sys.executable, "-m", "cosim_app.cli", *map(str, args)], cwd=cwd, capture_output=True,
                           text=True, timeout=120, **kwargs)
 
 
@@ -62,7 +62,7 @@ def test_a_second_claim_on_a_folder_is_refused_and_the_lock_goes_with_the_first(
 
 
 def test_a_killed_holder_leaves_no_stale_lock(tmp_path):
-    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from cosim.run_folder import claimed_folder\n"
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from cosim_app.run_folder import claimed_folder\n"
                                "with claimed_folder(sys.argv[1], '--out'):\n    print('held', flush=True); "
                                "time.sleep(60)", str(tmp_path / "out")], stdout=subprocess.PIPE, text=True)
     assert holder.stdout.readline().strip() == "held"
@@ -95,7 +95,7 @@ def test_every_long_command_refuses_a_folder_in_use(tmp_path, capsys, monkeypatc
 
 def test_two_runs_at_once_on_one_folder_one_is_refused_the_other_completes(tmp_path):
     scenario = short_rover(tmp_path, end_time_s=2.0)
-    first = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", scenario, "--out", "out", "--quiet"],
+    first = subprocess.Popen([sys.executable, "-m", "cosim_app.cli", "run", scenario, "--out", "out", "--quiet"],
                              cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 60
     while not (tmp_path / "out" / LOCK_NAME).exists() and time.time() < deadline:
@@ -218,7 +218,7 @@ def test_a_full_disk_while_streaming_the_csv_is_one_line_exit_3(tmp_path, capsys
 
 
 def test_a_full_disk_while_saving_a_terrain_snapshot_is_one_line_exit_3(tmp_path, capsys, monkeypatch):
-    import cosim.terrain_output as terrain_output
+    import cosim_app.terrain_output as terrain_output
 
     real_save = terrain_output.np.savez_compressed
 

@@ -7,7 +7,7 @@ import pytest
 
 from contact_slaves.scm import (BODY_PLATE, ScmParameters, ScmSlave, erode, model_vector, node_pressure,
                                 scm_body_step, scm_layers, soil_vector, stage_scm_changes)
-from cosim.config import soil_presets
+from cosim_app.config import soil_presets
 from cosim.contract import WheelSpec, WheelState
 from cosim.terrain import flat_terrain
 

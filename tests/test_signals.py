@@ -21,7 +21,7 @@ import pytest
 import yaml
 
 from conftest import example
-from cosim import cli
+from cosim_app import cli
 from cosim.interrupt import stop_on_signals
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -43,7 +43,7 @@ SCENARIOS = {"bekker": ("paper_rover.yaml", 20.0), "scm": ("scm_bekker.yaml", 10
 
 def start(tmp_path: Path, command: str, path: Path) -> subprocess.Popen:
     """The command on ``path`` (a file in ``tmp_path``), writing into ``tmp_path/out``."""
-    return subprocess.Popen([sys.executable, "-m", "cosim.cli", command, path.name, "--out", "out", "--quiet"],
+    return subprocess.Popen([sys.executable, "-m", "cosim_app.cli", command, path.name, "--out", "out", "--quiet"],
                             cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 

@@ -4,10 +4,10 @@ import json
 
 import pytest
 
-from cosim.validation import bekker_bulldozing_resistance, rigid_plastic_multipass
-from cosim.config import soil_presets
+from cosim_app.validation import bekker_bulldozing_resistance, rigid_plastic_multipass
+from cosim_app.config import soil_presets
 
-from cosim.cli import main
+from cosim_app.cli import main
 
 
 def test_bekker_bulldozing_formula_reproduces_the_published_lrv_example():

@@ -17,9 +17,9 @@ from typing import Any
 
 import yaml
 
-from .errors import ConfigError
+from cosim.errors import ConfigError
 from .plausibility import check_scenario, read_checks
-from .terrain import SoilParameters
+from cosim.terrain import SoilParameters
 
 GRAVITY_PRESETS_M_PER_S2 = {"earth": 9.81, "moon": 1.62, "mars": 3.71}
 TERRAIN_TYPES = ("flat", "ramp", "height_map")
@@ -233,8 +233,8 @@ class Scenario:
     output_dir: str
     terrain_snapshot_every_s: float = 0.0  # 0: snapshots at the start and the end only
     source: dict = field(default_factory=dict, compare=False)
-    warnings: tuple[str, ...] = ()  # plausible but suspect input, "<key path>: <message>" (cosim.plausibility)
-    checks: dict = field(default_factory=dict)  # run-time check name -> stop|warn|off (cosim.plausibility.CHECKS)
+    warnings: tuple[str, ...] = ()  # plausible but suspect input, "<key path>: <message>" (cosim_app.plausibility)
+    checks: dict = field(default_factory=dict)  # run-time check name -> stop|warn|off (cosim_app.plausibility.CHECKS)
 
 
 _WHEEL_GEOMETRY = {"radius_m": 0.125, "width_m": 0.125, "mass_kg": 2.0, "grouser_count": 12,

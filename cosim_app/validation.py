@@ -12,7 +12,7 @@ the run (nothing is copied from an earlier run) and written to ``DIR/validation.
    pressure law (no rebound, rut floor flat) as the reference for the sinkage;
 5. bulldozing: the resistance SCM's pile makes on a wheel held at fixed sinkage against Bekker's
    bulldozing-resistance formula;
-6. a published single-wheel experiment (cosim/presets/validation/) through the rig for both tiers.
+6. a published single-wheel experiment (cosim_app/presets/validation/) through the rig for both tiers.
 
 ``--quick`` runs a small subset (tests/test_validation.py).
 """
@@ -31,7 +31,7 @@ from scipy.integrate import quad
 from scipy.optimize import brentq
 
 from .config import soil_presets
-from .terrain import SoilParameters
+from cosim.terrain import SoilParameters
 
 SOIL_FIELDS = ("k_c_N_per_m_n1", "k_phi_N_per_m_n2", "n", "cohesion_Pa", "friction_angle_deg", "shear_modulus_K_m",
                "density_kg_per_m3", "repose_angle_deg")
@@ -101,7 +101,7 @@ def plate_sinkage(soil: SoilParameters, load_N: float, length_m: float, width_m:
     """A plate (1 DOF) pressed into fresh SCM soil by a load ramped up over ``ramp_s``, damped by the rig."""
     from contact_slaves.scm import BODY_PLATE, ScmParameters, model_vector, scm_body_step, scm_layers, soil_vector, \
         stage_scm_changes
-    from .terrain import flat_terrain
+    from cosim.terrain import flat_terrain
 
     terrain = flat_terrain((-0.4, 0.4), (-0.3, 0.3), spacing_m, soil=soil)
     plastic, shear_x, shear_y = scm_layers(terrain)
@@ -292,8 +292,8 @@ def held_wheel_compaction(sinkage_m, flow_fraction, spacing_m=0.01, travel_m=0.6
     """Mean horizontal soil force of the pressure (compaction resistance, N) on the LRV wheel held at a
     fixed sinkage and rolled without slip over lunar soil; ``flow_fraction`` None: no bulldozing."""
     from contact_slaves.scm import ScmParameters, ScmSlave
-    from .contract import WheelSpec, WheelState
-    from .terrain import flat_terrain
+    from cosim.contract import WheelSpec, WheelState
+    from cosim.terrain import flat_terrain
 
     soil = dataclasses.replace(soil_presets()["lunar_nominal_bekker"], friction_angle_deg=LRV["phi_deg"],
                                cohesion_Pa=LRV["cohesion_Pa"])
@@ -440,7 +440,7 @@ def _markdown(rows, sections, figures, wall, runner, quick):
              "held at fixed sinkage and rolled without slip, against the same run without bulldozing. Figure: "
              "bulldozing.png.", ""] + _table(part("bulldozing")) + [
              "", "## 6. Published experiment", "", f"Source: {sections['published'][1]['source']}; numbers in "
-             "cosim/presets/validation/ding2011_smooth_wheel.yaml (a third party's reading of the published figure, "
+             "cosim_app/presets/validation/ding2011_smooth_wheel.yaml (a third party's reading of the published figure, "
              "approximate). Both tiers with their defaults (SCM with bulldozing). Error: value - measured. Figure: "
              "published.png.", ""] + _table(part("published"), "value - measured") + [""]
     if failed:

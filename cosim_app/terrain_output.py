@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import OutputError
+from cosim.errors import OutputError
 
 
 class TerrainSnapshots:

@@ -12,10 +12,10 @@ import contextlib
 import sys
 from pathlib import Path
 
-from . import __version__
+from cosim import __version__
 from .config import load_yaml, parse_scenario
-from .errors import ConfigError, CosimError, Interrupted
-from .interrupt import PENDING, stop_on_signals
+from cosim.errors import ConfigError, CosimError, Interrupted
+from cosim.interrupt import PENDING, stop_on_signals
 from .run_folder import EXPERIMENT_OUTPUTS, RIG_OUTPUTS, RUN_OUTPUTS, VALIDATION_OUTPUTS, claimed_folder
 
 
@@ -53,7 +53,7 @@ def _value(value, scale: float, spec: str) -> str:
 
 
 def _print_warnings(warnings) -> None:
-    """The input's plausibility warnings (cosim.plausibility), one line each on stderr."""
+    """The input's plausibility warnings (cosim_app.plausibility), one line each on stderr."""
     for warning in warnings:
         print(f"warning: {warning}", file=sys.stderr)
 
@@ -110,7 +110,7 @@ def _experiment(args) -> int:
 @contextlib.contextmanager
 def _claimed_out_dir(out_dir, key: str, outputs):
     """The command's output folder, locked for the command (``key`` names the option or YAML key that chose
-    it); an earlier run's files there are moved into previous/<time>/ (cosim.run_folder says why)."""
+    it); an earlier run's files there are moved into previous/<time>/ (cosim_app.run_folder says why)."""
     with claimed_folder(out_dir, key, outputs) as previous:
         if previous is not None:
             print(f"earlier results in {out_dir}/ moved to {previous}/")
@@ -206,7 +206,7 @@ def _build_fmus(args) -> int:
 
 
 def _info(args) -> int:
-    from .fmu import describe_fmu
+    from cosim.fmu import describe_fmu
 
     try:
         print(describe_fmu(args.fmu))

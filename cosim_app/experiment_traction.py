@@ -2,7 +2,7 @@
 
 A steady climb of a slope of angle a needs, summed over the wheels, a drawbar pull of M g sin a against a
 wheel load of M g cos a: a mean DP/W of tan a (0.364 at 20 deg). For every setup and wheel this module
-measures the wheel's maximum DP/W over slip on the single-wheel rig (cosim.rig, slip mode) built from the
+measures the wheel's maximum DP/W over slip on the single-wheel rig (cosim_app.rig, slip mode) built from the
 experiment's own scenario:
 
 * the terrain's soil on flat ground as wide as the scenario's terrain, with its grid spacing;
@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .config import _merge_contact, _Section, check_number
-from .errors import ConfigError
+from cosim.errors import ConfigError
 
 DEFAULT_SLIPS = (0.1, 0.2, 0.3, 0.5, 0.7)
 _RIG_SIMULATION_KEYS = ("communication_step_s", "master_substeps", "integrator", "spectral_radius",
@@ -181,7 +181,7 @@ def static_wheel_load_N(scenario) -> float:
 
 
 def rig_data(experiment, data: dict, scenario, case: RigCase, sweep: TractionSweep) -> dict:
-    """The rig file (as cosim.rig.parse_rig reads it) of one case, from the scenario (mapping and parsed)."""
+    """The rig file (as cosim_app.rig.parse_rig reads it) of one case, from the scenario (mapping and parsed)."""
     geometry = {k: v for k, v in case.wheel.items() if k != "angular_velocity_rad_per_s"}
     radius = geometry["radius_m"]
     passes = len(case.contacts)

@@ -22,7 +22,7 @@ import os
 import time
 from pathlib import Path
 
-from .errors import ConfigError
+from cosim.errors import ConfigError
 
 LOCK_NAME = ".cosim.lock"
 PREVIOUS_DIR = "previous"

@@ -13,7 +13,7 @@
   every setup, compared with the reference setup (a ratio, or the difference where the reference value is
   near zero), and the RMS deviation of the rear-wheel signals from the reference;
 * ``traction.csv`` and ``rig/`` — per setup and wheel the single-wheel rig's maximum DP/W over slip
-  against tan(slope) (cosim.experiment_traction);
+  against tan(slope) (cosim_app.experiment_traction);
 * ``report.md`` (the findings, with their numbers, and the paper's statements quoted) and ``report.json``.
 
 Quantities: the rover's travelled distance is the chassis' x minus its start; tractive force and wheel
@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from .config import _read_contact, _Section, load_yaml, parse_scenario
-from .errors import ConfigError
+from cosim.errors import ConfigError
 from .experiment_traction import (TRACTION_COLUMNS, TractionSweep, plot_traction, read_traction, rig_data,
                                   run_traction, traction_plan)
 
@@ -263,7 +263,7 @@ def wheel_signals(run_dir: Path, radii_m: dict) -> dict:
     """Signals of one run over time and travel (see the module doc); ``radii_m``: wheel id -> radius."""
     import pandas as pd
 
-    from .terrain import surface_under_rim
+    from cosim.terrain import surface_under_rim
 
     frame = pd.read_csv(run_dir / "timeseries.csv")
     start = np.load(run_dir / "terrain_start.npz")
@@ -773,7 +773,7 @@ def _traction_lines(traction) -> list[str]:
     needed, angle = traction["needed_dp_over_w"], traction["slope_angle_deg"]
     head = f"> tan {angle:g} deg = {needed:.3f}" if needed is not None else "> needed"
     lines = ["## Traction on the single-wheel rig", "",
-             f"Each setup's wheels on the rig (cosim.rig, slip mode): the terrain's soil, flat; the scenario's gravity "
+             f"Each setup's wheels on the rig (cosim_app.rig, slip mode): the terrain's soil, flat; the scenario's gravity "
              f"({traction['gravity_m_per_s2']:g} m/s^2), wheel (radius, width, mass, grousers) and spin; a dead "
              "weight of "
              f"W = {traction['vertical_load_N']:.2f} N, the rover's static share per wheel ((chassis + wheels) mass "

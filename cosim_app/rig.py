@@ -4,7 +4,7 @@
 drawbar load (``mode: towed``), one run on fresh terrain with master.rig.SingleWheelRig as the master,
 into ``DIR/<tier>/<point>/`` (the same outputs as a rover run), and writes ``DIR/rig.csv``,
 ``DIR/rig.json`` and ``DIR/rig_curves.png`` with the values averaged over each run's window
-(cosim.rig_report). Keys, frames and signs: README, section "Single-wheel test rig".
+(cosim_app.rig_report). Keys, frames and signs: README, section "Single-wheel test rig".
 
 Run length: the settling (``settle_travel_m`` or ``settle_s``) and then the averaging window
 (``average_travel_m`` or ``average_s``); a distance is converted to time with the carriage speed
@@ -24,7 +24,7 @@ from pathlib import Path
 from .config import (ContactSpec, SimulationSettings, TerrainSpec, _read_contact, _read_geometry, _read_gravity,
                      _read_output, _read_simulation, _read_terrain, _Section, _WHEEL_GEOMETRY, check_number,
                      load_yaml)
-from .errors import ConfigError, SimulationError
+from cosim.errors import ConfigError, SimulationError
 from .plausibility import PlausibilityGuard, check_rig, read_checks
 
 RIG_MODES = ("slip", "towed")
@@ -57,7 +57,7 @@ class RigSpec:
     output_dir: str
     terrain_snapshot_every_s: float = 0.0
     source: dict = field(default_factory=dict, compare=False)
-    warnings: tuple[str, ...] = ()  # plausible but suspect input (cosim.plausibility)
+    warnings: tuple[str, ...] = ()  # plausible but suspect input (cosim_app.plausibility)
     checks: dict = field(default_factory=dict)  # run-time check name -> stop|warn|off
 
     @property
@@ -329,14 +329,14 @@ def rig_parameters(rig: RigSpec, point: RigPoint):
 
 
 def assemble_rig_point(rig: RigSpec, point: RigPoint):
-    """Fresh terrain, the rig master and one slave per pass, as cosim.scenario.RunParts."""
+    """Fresh terrain, the rig master and one slave per pass, as cosim_app.scenario.RunParts."""
     from contact_slaves import make_slave
     from master import SolverParameters
     from master.rig import build_rig
 
     from .rig_report import RigAverages
     from .scenario import RunParts, build_terrain
-    from .slave import SlaveProxy
+    from cosim.slave import SlaveProxy
 
     sim = dataclasses.replace(rig.simulation, end_time_s=rig.simulation.t0_s +
                               point.total_steps * rig.simulation.communication_step_s)

@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ._jit import njit
-from .errors import ConfigError, SimulationError
-from .terrain import SoilParameters, bilinear_surface
+from cosim._jit import njit
+from cosim.errors import ConfigError, SimulationError
+from cosim.terrain import SoilParameters, bilinear_surface
 
 # -- validation time: geometry ----------------------------------------------------------------------------
 
@@ -37,7 +37,7 @@ def check_wheel_geometry(geometry: dict, key_path) -> None:
 
 def check_extent(terrain, geometry: dict, what: str) -> None:
     """The terrain must hold a wheel's footprint (2R along x, the width along y)."""
-    if terrain.type == "height_map":  # its extent is known once the file is read (cosim.scenario)
+    if terrain.type == "height_map":  # its extent is known once the file is read (cosim_app.scenario)
         return
     for key, size, name in (("x_range_m", 2 * geometry["radius_m"], "diameter"),
                             ("y_range_m", geometry["width_m"], "width")):
@@ -76,7 +76,7 @@ def check_scm_grid(spacing_m: float, geometry: dict, what: str) -> list[str]:
 
 # -- validation time: soil ----------------------------------------------------------------------------------
 SOILS_FILE = Path(__file__).parent / "presets" / "soils.yaml"
-SOILS_FILE_NAME = "cosim/presets/soils.yaml"
+SOILS_FILE_NAME = "cosim_app/presets/soils.yaml"
 # SoilParameters field -> soils.yaml key; only the parameters every published set there gives (K is given by
 # three of them, too few for a range)
 _SOIL_KEYS = {"k_c_N_per_m_n1": "kc_N_per_m_n1", "k_phi_N_per_m_n2": "kphi_N_per_m_n2", "n": "n",

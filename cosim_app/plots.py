@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ConfigError
+from cosim.errors import ConfigError
 from .terrain_output import Track, load_terrain, plot_final_terrain
 
 RUN_PLOTS = "run_plots.png"

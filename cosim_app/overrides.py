@@ -16,7 +16,7 @@ import yaml
 
 # the scenario files' loader: the same numbers (1e-3), duplicate keys refused
 from .config import _UniqueKeySafeLoader
-from .errors import ConfigError
+from cosim.errors import ConfigError
 
 _SEGMENT = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)")
 _INDEX = re.compile(r"\[(\d+)\]")

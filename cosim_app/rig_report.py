@@ -26,7 +26,7 @@ import logging
 import math
 from pathlib import Path
 
-from .terrain import absolute_sinkage_m
+from cosim.terrain import absolute_sinkage_m
 
 _SUMS = ("vx_m_per_s", "spin_rad_per_s", "sinkage_m", "force_x_N", "force_z_N", "drive_torque_Nm", "rig_drawbar_N")
 _SLAVE_GEOMETRY = ("contact_length_m", "entry_angle_rad")

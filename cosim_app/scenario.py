@@ -16,15 +16,15 @@ from importlib import metadata
 from pathlib import Path
 
 from .config import Scenario, SimulationSettings, TerrainSpec
-from .errors import ConfigError, Interrupted, OutputError
-from .interrupt import PENDING
-from .orchestrator import FixedStepOrchestrator
+from cosim.errors import ConfigError, Interrupted, OutputError
+from cosim.interrupt import PENDING
+from cosim.orchestrator import FixedStepOrchestrator
 from .plots import draw_run_plots
 from .plausibility import PlausibilityGuard
-from .recorder import CsvRecorder, ProgressBar
+from cosim.recorder import CsvRecorder, ProgressBar
 from .run_folder import RUN_OUTPUTS, move_earlier_results
-from .slave import SlaveProxy
-from .terrain import HeightField, HeightMapError, flat_terrain, load_height_map, ramp_terrain
+from cosim.slave import SlaveProxy
+from cosim.terrain import HeightField, HeightMapError, flat_terrain, load_height_map, ramp_terrain
 from .terrain_output import TerrainSnapshots
 
 
@@ -147,7 +147,7 @@ class RunParts:
     """A run ready to go: the shared terrain, a master and its slaves (in the master's wheel order).
 
     Rover scenarios are assembled from their YAML (``assemble_scenario``); other kinds of runs (the
-    single-wheel rig, cosim.rig) build their own parts and go through the same ``run_parts``.
+    single-wheel rig, cosim_app.rig) build their own parts and go through the same ``run_parts``.
     """
 
     name: str
@@ -188,7 +188,7 @@ def run_scenario(scenario: Scenario, out_dir=None, progress: bool = True, extra_
 
 def run_logged(out_dir, intro: str, assemble, progress: bool = True, extra_observers=()) -> dict:
     """Assemble (``assemble() -> RunParts``) and run, logging both into ``out_dir/run.log``; an earlier run's
-    files in ``out_dir`` are first moved into ``previous/<time>/`` (cosim.run_folder says why)."""
+    files in ``out_dir`` are first moved into ``previous/<time>/`` (cosim_app.run_folder says why)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     previous = move_earlier_results(out, RUN_OUTPUTS)  # before run.log is opened: it would truncate the earlier one
