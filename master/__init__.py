@@ -1,6 +1,10 @@
-"""The multibody masters: an Exudyn rover (chassis + N wheels on revolute joints) and a single-wheel test rig."""
-from .rover import (DriveParameters, ExudynMaster, ExudynRover, RoverMaster, RoverParameters, SolverParameters,
-                    WheelParameters, build_rover)
+"""The multibody masters: an Exudyn rover (chassis + N wheels on revolute joints, 3D or in the x-z plane) and a
+single-wheel test rig (master.rig), all on master.base.ExudynMaster; their parameters in master.parameters."""
+from .base import ExudynMaster, RoverMaster
+from .build import build_rover
+from .parameters import DriveParameters, RoverParameters, SolverParameters, WheelParameters
+from .planar import PlanarExudynRover
+from .rover import ExudynRover
 
-__all__ = ["DriveParameters", "ExudynMaster", "ExudynRover", "RoverMaster", "RoverParameters", "SolverParameters",
-           "WheelParameters", "build_rover"]
+__all__ = ["DriveParameters", "ExudynMaster", "ExudynRover", "PlanarExudynRover", "RoverMaster", "RoverParameters",
+           "SolverParameters", "WheelParameters", "build_rover"]

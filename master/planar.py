@@ -3,7 +3,8 @@
 Used when ``rover.planar`` is set (single-track models such as the seed paper's two-wheel track, which
 stands for one side of a symmetric rover). The motion is the 3D model's held in the x-z plane, with
 half the coordinates and no plane constraint: measured 15 us per solver step with the contact callback
-against 28 us for the 3D model with a planar joint (benchmarks/bench_tiers.py).
+against 28 us for the 3D model with a planar joint (benchmarks/bench_tiers.py). Its coupling half,
+PlanarWheels (wheel states and wrenches of 2D wheel nodes), is shared with the test rig (master.rig).
 
 Exudyn's 2D plane is its x-y plane with rotations about its z axis; here Exudyn x = world x, Exudyn
 y = world z, so Exudyn z = -world y. A wheel angle phi (Exudyn) is a rotation by -phi about world y;
@@ -25,7 +26,7 @@ from exudyn.utilities import (LoadForceVector, LoadTorqueVector, MarkerBodyPosit
 from cosim._jit import njit
 from cosim.contract import WheelState
 
-from .rover import RoverMaster, _Drive, box_corners_world
+from .base import RoverMaster, _Drive, box_corners_world
 
 _OUT = exu.OutputVariableType
 

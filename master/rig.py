@@ -27,7 +27,7 @@ with, equal to the wheel's drawbar pull in steady state.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import exudyn as exu
 from exudyn.utilities import (CoordinateConstraint, LoadForceVector, MarkerBodyPosition, MarkerNodeCoordinate,
@@ -35,33 +35,40 @@ from exudyn.utilities import (CoordinateConstraint, LoadForceVector, MarkerBodyP
 
 from cosim.contract import WheelSpec
 
+from .base import ExudynMaster
+from .parameters import NON_NEGATIVE, POSITIVE, SIGNED
 from .planar import PlanarWheels, add_planar_body
-from .rover import ExudynMaster
 
 _OUT = exu.OutputVariableType
+RIG_MODES = ("slip", "towed")
 
 
 @dataclass(frozen=True)
 class RigParameters:
-    radius_m: float
-    width_m: float
-    wheel_mass_kg: float
-    slider_mass_kg: float  # the vertical slider, carried by the wheel
-    vertical_load_N: float  # total weight on the wheel: slider, wheel and the constant extra force
-    angular_velocity_rad_per_s: float  # imposed wheel spin, + = rolling forward
-    mode: str = "slip"  # slip | towed
-    carriage_speed_m_per_s: float = 0.0  # slip mode: the imposed carriage speed
-    drawbar_load_N: float = 0.0  # towed mode: force pulling the carriage backwards
-    horizontal_carriage_mass_kg: float = 20.0  # the towing carriage (its inertia matters in towed mode only)
-    grouser_count: int = 0
-    grouser_height_m: float = 0.0
-    start_x_m: float = 0.3  # the leading wheel's centre at t0
-    track_y_m: float = 0.0
-    passes: int = 1
-    pass_spacing_m: float = 0.5
-    load_ramp_s: float = 0.5
-    gravity_m_per_s2: float = 9.81
-    t0_s: float = 0.0  # the ramps start here
+    """The rig's plain parameters; bounds as field metadata, as in master.parameters."""
+
+    radius_m: float = field(metadata=POSITIVE)
+    width_m: float = field(metadata=POSITIVE)
+    wheel_mass_kg: float = field(metadata=POSITIVE)
+    slider_mass_kg: float = field(metadata=POSITIVE)  # the vertical slider, carried by the wheel
+    # total weight on the wheel: slider, wheel and the constant extra force
+    vertical_load_N: float = field(metadata=POSITIVE)
+    # imposed wheel spin, + = rolling forward (the rig drives the wheel forward)
+    angular_velocity_rad_per_s: float = field(metadata=POSITIVE)
+    mode: str = field(default="slip", metadata={"choices": RIG_MODES})
+    carriage_speed_m_per_s: float = field(default=0.0, metadata=NON_NEGATIVE)  # slip mode: the imposed carriage speed
+    drawbar_load_N: float = field(default=0.0, metadata=SIGNED)  # towed mode: force pulling the carriage backwards
+    # the towing carriage (its inertia matters in towed mode only)
+    horizontal_carriage_mass_kg: float = field(default=20.0, metadata=POSITIVE)
+    grouser_count: int = field(default=0, metadata={"min": 0})
+    grouser_height_m: float = field(default=0.0, metadata=NON_NEGATIVE)
+    start_x_m: float = field(default=0.3, metadata=SIGNED)  # the leading wheel's centre at t0
+    track_y_m: float = field(default=0.0, metadata=SIGNED)
+    passes: int = field(default=1, metadata={"min": 1})
+    pass_spacing_m: float = field(default=0.5, metadata=POSITIVE)
+    load_ramp_s: float = field(default=0.5, metadata=NON_NEGATIVE)
+    gravity_m_per_s2: float = field(default=9.81, metadata=POSITIVE)
+    t0_s: float = field(default=0.0, metadata=SIGNED)  # the ramps start here
 
     @property
     def moving_mass_kg(self) -> float:

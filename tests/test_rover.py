@@ -74,25 +74,19 @@ def test_torque_drive_mode_applies_the_given_torque(run_in):
     assert frame["chassis.vx_m_per_s"].iloc[-1] > 0.01
 
 
-def test_wheel_states_from_coordinates_match_exudyn_outputs():
-    """master.rover reads poses from the system coordinates; check against Exudyn's own node outputs."""
-    from contact_slaves import SLAVE_TYPES
-    from cosim_app.config import parse_scenario
-    from cosim.orchestrator import FixedStepOrchestrator
-    from cosim_app.scenario import build_master, build_slaves, build_terrain
+class _CompareWithNodeOutputs:
+    """At the last step, while the system is alive, checks the master's wheel states against Exudyn's node outputs."""
 
-    out = exu.OutputVariableType
-    for planar in (False, True):
-        data = example()
-        data["simulation"]["end_time_s"] = 3.0
-        data["rover"]["planar"] = planar
-        scenario = parse_scenario(data, SLAVE_TYPES, EXAMPLES)
-        terrain = build_terrain(scenario.terrain)
-        master = build_master(scenario, terrain)
-        FixedStepOrchestrator(master, build_slaves(scenario), terrain, 1e-3, 3000).run()
+    def __init__(self, last_step, planar):
+        self.last_step, self.planar, self.checked = last_step, planar, False
+
+    def on_step(self, n, t_s, states, results, master):
+        if n < self.last_step:
+            return
+        out = exu.OutputVariableType
         get = master.mbs.GetNodeOutput
-        for state, node in zip(master.wheel_states(3.0), master.wheel_nodes):
-            if planar:  # Exudyn's plane: (x, z) of the world, angle phi about -y
+        for state, node in zip(states, master.wheel_nodes):
+            if self.planar:  # Exudyn's plane: (x, z) of the world, angle phi about -y
                 x, z, _ = get(node, out.Position)
                 vx, vz, _ = get(node, out.Velocity)
                 phi = get(node, out.Rotation)[2]
@@ -107,7 +101,30 @@ def test_wheel_states_from_coordinates_match_exudyn_outputs():
                 np.testing.assert_allclose(state.velocity_m_per_s, get(node, out.Velocity), atol=1e-14)
                 np.testing.assert_allclose(state.angular_velocity_rad_per_s, get(node, out.AngularVelocity), atol=1e-12)
             np.testing.assert_allclose(state.rotation @ state.rotation.T, np.eye(3), atol=1e-12)
-        assert master.wheel_states(3.0)[0].angular_velocity_rad_per_s[1] > 0.5  # it was spinning forward
+        assert states[0].angular_velocity_rad_per_s[1] > 0.5  # it was spinning forward
+        self.checked = True
+
+    def close(self, error):
+        pass
+
+
+def test_wheel_states_from_coordinates_match_exudyn_outputs():
+    """master.rover and master.planar read poses from the system coordinates; check against Exudyn's node outputs."""
+    from contact_slaves import SLAVE_TYPES
+    from cosim_app.config import parse_scenario
+    from cosim.orchestrator import FixedStepOrchestrator
+    from cosim_app.scenario import build_master, build_slaves, build_terrain
+
+    for planar in (False, True):
+        data = example()
+        data["simulation"]["end_time_s"] = 3.0
+        data["rover"]["planar"] = planar
+        scenario = parse_scenario(data, SLAVE_TYPES, EXAMPLES)
+        terrain = build_terrain(scenario.terrain)
+        master = build_master(scenario, terrain)
+        compare = _CompareWithNodeOutputs(3000, planar)
+        FixedStepOrchestrator(master, build_slaves(scenario), terrain, 1e-3, 3000, observers=[compare]).run()
+        assert compare.checked
 
 
 @pytest.mark.parametrize("preset, g", [("earth", 9.81), ("moon", 1.62), ("mars", 3.71)])
@@ -203,3 +220,119 @@ def test_planar_master_matches_the_3d_master(run_in):
                    "front.spin_rad_per_s", "rear.drive_torque_Nm", "front.sinkage_m"):
         scale = spatial[column].abs().max()
         np.testing.assert_allclose(planar[column], spatial[column], rtol=0, atol=1e-4 * scale, err_msg=column)
+
+
+# -- the masters' shared base: end(), parameter bounds, no import cycles ------------------------------------
+def _flat_ground(x_m, y_m):
+    return 0.0, np.array([0.0, 0.0, 1.0])
+
+
+def _master(kind):
+    from master import RoverParameters, SolverParameters, WheelParameters, build_rover
+    from master.rig import RigParameters, build_rig
+
+    if kind == "rig":
+        rig = RigParameters(radius_m=0.125, width_m=0.1, wheel_mass_kg=2.0, slider_mass_kg=5.0, vertical_load_N=70.0,
+                            angular_velocity_rad_per_s=1.0)
+        return build_rig(rig, SolverParameters(), _flat_ground)
+    wheels = (WheelParameters("front", (0.2, 0.0, -0.1)), WheelParameters("rear", (-0.2, 0.0, -0.1)))
+    return build_rover(RoverParameters(wheels, planar=kind == "planar"), SolverParameters(), _flat_ground)
+
+
+@pytest.mark.parametrize("kind", ["3d", "planar", "rig"])
+def test_end_releases_the_system_is_idempotent_and_later_use_names_the_master(kind):
+    from cosim.errors import SimulationError
+
+    master = _master(kind)
+    master.advance(0.0, 1e-3, 5, lambda n: None)
+    system = master.mbs
+    assert system.systemData.NumberOfNodes() > 0
+    master.end()
+    assert system.systemData.NumberOfNodes() == 0  # emptied, not only dropped
+    master.end()  # a second end is a no-op
+    name = type(master).__name__
+    for use in (lambda: master.wheel_states(0.005), master.observe, lambda: master.advance(0.005, 1e-3, 1, print)):
+        with pytest.raises(SimulationError, match=f"^{name} was ended: its Exudyn system is released"):
+            use()
+    assert master.params.gravity_m_per_s2 == 9.81  # the parameters stay readable
+
+
+def test_end_after_a_failed_advance():
+    from cosim.errors import SimulationError
+
+    master = _master("3d")
+
+    def fail_at_step_2(n):
+        if n == 2:
+            raise ValueError("slave failed")
+
+    with pytest.raises(ValueError, match="slave failed"):
+        master.advance(0.0, 1e-3, 5, fail_at_step_2)
+    master.end()
+    master.end()
+    with pytest.raises(SimulationError, match="ExudynRover was ended"):
+        master.wheel_states(0.002)
+
+
+def _numeric_or_choice_fields():
+    import dataclasses
+
+    from master import DriveParameters, RoverParameters, SolverParameters, WheelParameters
+    from master.rig import RigParameters
+
+    for cls in (DriveParameters, WheelParameters, RoverParameters, SolverParameters, RigParameters):
+        for f in dataclasses.fields(cls):
+            if f.type in ("float", "int") or f.type.startswith("tuple[float") or f.type == "str" and f.name != "wheel_id":
+                yield cls, f
+
+
+def _within(value, bounds) -> bool:
+    values = value if isinstance(value, tuple) else (value,)
+    return all(("min" not in bounds or v >= bounds["min"]) and ("max" not in bounds or v <= bounds["max"])
+               and ("min_exclusive" not in bounds or v > bounds["min_exclusive"]) for v in values)
+
+
+def test_every_parameter_carries_its_bounds_and_its_default_keeps_them():
+    import dataclasses
+
+    fields = list(_numeric_or_choice_fields())
+    assert len(fields) == 5 + 6 + 7 + 4 + 19  # drive, wheel, rover, solver, rig
+    for cls, f in fields:
+        where = f"{cls.__name__}.{f.name}"
+        if f.type == "str":
+            assert set(f.metadata) == {"choices"} and f.default in f.metadata["choices"], where
+            continue
+        keys = set(f.metadata)
+        assert keys == {"signed"} or (keys and keys <= {"min", "min_exclusive", "max"}), where
+        if f.default is not dataclasses.MISSING:
+            assert _within(f.default, f.metadata), where
+
+
+def test_parameter_defaults_are_those_the_examples_rely_on():
+    from master import DriveParameters, RoverParameters, SolverParameters, WheelParameters
+
+    wheel, rover = WheelParameters("w", (0.0, 0.0, 0.0)), RoverParameters(())
+    assert (wheel.radius_m, wheel.width_m, wheel.mass_kg, wheel.grouser_count, wheel.grouser_height_m) == \
+        (0.125, 0.125, 2.0, 12, 0.010)
+    assert wheel.drive == DriveParameters("velocity", 1.0, 30.0, 200.0, 0.0)
+    assert (rover.chassis_mass_kg, rover.chassis_size_m, rover.start_x_m, rover.start_y_m, rover.clearance_m,
+            rover.initial_speed_m_per_s, rover.fixed_chassis, rover.planar) == (46.0, (0.6, 0.3, 0.1), 0.5, 0.0, 0.0,
+                                                                                0.0, False, False)
+    assert SolverParameters() == SolverParameters(1, "generalized_alpha", 0.8, 1e-6)
+
+
+def test_master_modules_import_no_module_that_imports_them_back():
+    """The package's own imports (static, from the source) form no cycle; rover and planar share only master.base."""
+    import ast
+    from graphlib import TopologicalSorter
+
+    from conftest import ROOT
+
+    graph = {}
+    for path in (ROOT / "master").glob("*.py"):
+        module = path.stem
+        graph[module] = {node.module for node in ast.walk(ast.parse(path.read_text()))
+                         if isinstance(node, ast.ImportFrom) and node.level == 1 and node.module}
+    assert {"base", "parameters", "rover", "planar", "rig", "build"} <= set(graph)
+    list(TopologicalSorter(graph).static_order())  # raises CycleError on a cycle
+    assert "planar" not in graph["rover"] and "rover" not in graph["planar"] and "rover" not in graph["rig"]
