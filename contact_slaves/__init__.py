@@ -25,6 +25,6 @@ def make_slave(contact_spec):
     slave_cls, params_cls = SLAVE_TYPES[contact_spec.type]
     if params_cls is None:
         return slave_cls()
-    if slave_cls.uses_soil:
+    if slave_cls.info.uses_soil:
         return slave_cls(contact_spec.params, soil=contact_spec.soil)
     return slave_cls(contact_spec.params)

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cosim.contract import StepResult, Wrench
+from cosim.contract import CONTACT_PLANE, Diagnostic, SlaveInfo, StepResult, Wrench
 from cosim.slave import ContactSlave
 from cosim.terrain import SoilParameters
 from cosim._jit import njit
@@ -184,16 +184,16 @@ _PARAMS = ("radius_m", "width_m", "k_c", "k_phi", "n", "cohesion_Pa", "phi_rad",
 
 
 @njit
-def bekker_wheel_step(centre, rotation, velocity, omega, heights, x_min, y_min, spacing, p):
-    """One single-point Bekker evaluation: wheel state + terrain -> (force, torque, diagnostics).
+def bekker_wheel_step(centre, rotation, velocity, omega, plane, p):
+    """One single-point Bekker evaluation: wheel state + contact plane -> (force, torque, diagnostics).
 
     ``p`` is packed as in _PARAMS. Diagnostics: sinkage, slip, load, contact area, drawbar pull,
-    grouser thrust, entry angle (the order of BekkerSlave.diagnostic_names).
+    grouser thrust, entry angle (the order of BekkerSlave.info.diagnostics).
     """
     radius, width = p[0], p[1]
     axle = np.ascontiguousarray(rotation[:, 1])
     sinkage, points, e_x, e_z, _, v_forward, v_normal, v_lateral, spin = contact_kinematics(
-        centre, axle, velocity, omega, radius, width, heights, x_min, y_min, spacing)
+        centre, axle, velocity, omega, radius, plane)
     diagnostics = np.zeros(7)
     if sinkage <= 0.0:
         return np.zeros(3), np.zeros(3), diagnostics
@@ -227,20 +227,25 @@ def bekker_wheel_step(centre, rotation, velocity, omega, heights, x_min, y_min, 
 
 
 class BekkerSlave(ContactSlave):
-    """Single-point Bekker contact on the shared terrain surface (which SCM wheels may have deformed)."""
+    """Single-point Bekker contact on the contact plane under the wheel (which SCM wheels may have deformed)."""
 
-    uses_soil = True
-
-    diagnostic_names = ("sinkage_m", "slip", "wheel_load_N", "contact_area_m2", "drawbar_pull_N",
-                        "grouser_thrust_N", "entry_angle_rad")
+    Parameters = BekkerParameters
+    info = SlaveInfo(terrain=CONTACT_PLANE, uses_soil=True, diagnostics=(
+        Diagnostic("sinkage_m", "m", "depth of the lowest rim point below the contact plane"),
+        Diagnostic("slip", "1", "longitudinal slip (omega R - v) / max(omega R, v)"),
+        Diagnostic("wheel_load_N", "N", "normal load carried by the soil"),
+        Diagnostic("contact_area_m2", "m2", "contact length along the arc times the wheel width"),
+        Diagnostic("drawbar_pull_N", "N", "forward force: shear and grouser thrust minus compaction resistance"),
+        Diagnostic("grouser_thrust_N", "N", "forward force of the grousers' passive earth pressure"),
+        Diagnostic("entry_angle_rad", "rad", "contact entry angle theta_1 from straight down")))
 
     def __init__(self, params: BekkerParameters | None = None, soil: SoilParameters | None = None):
         self.params = params or BekkerParameters()
         self.soil_override = soil
 
-    def setup(self, wheel, terrain):
-        super().setup(wheel, terrain)
-        soil, p = self.soil_override or terrain.soil, self.params
+    def setup(self, wheel, soil):
+        super().setup(wheel, soil)
+        soil, p = self.soil_override or soil, self.params
         self.soil = soil
         values = dict(radius_m=wheel.radius_m, width_m=wheel.width_m, k_c=soil.k_c_N_per_m_n1,
                       k_phi=soil.k_phi_N_per_m_n2, n=soil.n, cohesion_Pa=soil.cohesion_Pa,
@@ -253,9 +258,9 @@ class BekkerSlave(ContactSlave):
                       b_is_patch=1.0 if p.characteristic_width == "patch" else 0.0)
         self.packed = np.array([values[name] for name in _PARAMS], dtype=float)
 
-    def do_step(self, t_s, step_s, state):
-        tr = self.terrain
+    def do_step(self, step):
+        state = step.state
         force, torque, diagnostics = bekker_wheel_step(
-            state.position_m, state.rotation, state.velocity_m_per_s, state.angular_velocity_rad_per_s, tr.heights,
-            tr.x_min_m, tr.y_min_m, tr.spacing_m, self.packed)
-        return StepResult(Wrench(force, torque), dict(zip(self.diagnostic_names, diagnostics.tolist())))
+            state.position_m, state.rotation, state.velocity_m_per_s, state.angular_velocity_rad_per_s,
+            step.plane.values, self.packed)
+        return StepResult(Wrench(force, torque), diagnostics)

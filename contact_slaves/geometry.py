@@ -1,7 +1,8 @@
 """Wheel-terrain contact geometry shared by the single-point tiers.
 
-The contact plane itself (``wheel_contact``) is a terrain query in cosim.terrain, so that the FMU
-adapter can offer exactly the same plane to an FMU as the native slaves use.
+The contact plane itself (``cosim.terrain.contact_plane``) is a terrain query the slave proxy makes for
+every slave that declares it needs the plane (SlaveInfo terrain "plane"), native or FMU, so all get the
+same plane.
 
 Contact frame (all world coordinates): ``e_z`` the contact normal projected perpendicular to the axle,
 ``e_x = axle x e_z`` the wheel's forward (rolling) direction, ``axle`` the lateral direction.
@@ -13,7 +14,7 @@ import math
 import numpy as np
 
 from cosim._jit import njit
-from cosim.terrain import wheel_contact  # noqa: F401  (the contact-plane reduction lives with the terrain)
+from cosim.terrain import plane_sinkage
 
 @njit
 def cross3(a, b):
@@ -21,13 +22,13 @@ def cross3(a, b):
 
 
 @njit
-def contact_kinematics(centre, axle, velocity, omega, radius, width, heights, x_min, y_min, spacing):
-    """Contact plane plus the wheel's motion in the contact frame (one compiled call per step).
+def contact_kinematics(centre, axle, velocity, omega, radius, plane):
+    """The wheel's sinkage below the contact plane (ContactPlane.values) and its motion in the contact frame.
 
     Returns (sinkage_m, n_points, e_x, e_z, surface_point, v_forward, v_normal, v_lateral, spin).
     """
-    sinkage, nx, ny, nz, px, py, pz, points = wheel_contact(
-        centre[0], centre[1], centre[2], axle[0], axle[1], axle[2], radius, width, heights, x_min, y_min, spacing)
+    sinkage = plane_sinkage(centre[0], centre[1], centre[2], axle[0], axle[1], axle[2], radius, plane)
+    px, py, pz, nx, ny, nz, points = plane[0], plane[1], plane[2], plane[3], plane[4], plane[5], int(plane[7])
     dot = nx * axle[0] + ny * axle[1] + nz * axle[2]
     e_z = np.array([nx - dot * axle[0], ny - dot * axle[1], nz - dot * axle[2]])
     e_z /= math.sqrt(e_z[0] ** 2 + e_z[1] ** 2 + e_z[2] ** 2)
@@ -57,12 +58,12 @@ class ContactFrame:
     __slots__ = ("sinkage_m", "points", "e_x", "e_z", "axle", "surface_point", "v_forward", "v_normal",
                  "v_lateral", "spin_rad_per_s")
 
-    def __init__(self, state, radius_m: float, width_m: float, terrain):
+    def __init__(self, state, radius_m: float, plane):
         self.axle = np.ascontiguousarray(state.rotation[:, 1])
         (self.sinkage_m, self.points, self.e_x, self.e_z, self.surface_point, self.v_forward, self.v_normal,
          self.v_lateral, self.spin_rad_per_s) = contact_kinematics(
             state.position_m, self.axle, state.velocity_m_per_s, state.angular_velocity_rad_per_s, radius_m,
-            width_m, terrain.heights, terrain.x_min_m, terrain.y_min_m, terrain.spacing_m)
+            plane.values)
 
 
 @njit

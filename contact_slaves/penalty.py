@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cosim.contract import StepResult, Wrench
+from cosim.contract import CONTACT_PLANE, Diagnostic, SlaveInfo, StepResult, Wrench
 from cosim.slave import ContactSlave
 
 from cosim._jit import njit
@@ -78,12 +78,12 @@ def rim_point_velocity(velocity, omega, e_z, sinkage, radius):
 
 
 @njit
-def penalty_wheel_step(centre, rotation, velocity, omega, heights, x_min, y_min, spacing, radius, width, step_s,
-                       stiffness, damping, mu, v_reg, eps, prediction_steps, rim_mass_kg):
-    """Penalty contact: wheel state + terrain -> (force, torque, [sinkage, slip, load, friction])."""
+def penalty_wheel_step(centre, rotation, velocity, omega, plane, radius, step_s, stiffness, damping, mu, v_reg, eps,
+                       prediction_steps, rim_mass_kg):
+    """Penalty contact: wheel state + contact plane -> (force, torque, [sinkage, slip, load, friction])."""
     axle = np.ascontiguousarray(rotation[:, 1])
     sinkage, points, e_x, e_z, _, v_forward, v_normal, v_lateral, spin = contact_kinematics(
-        centre, axle, velocity, omega, radius, width, heights, x_min, y_min, spacing)
+        centre, axle, velocity, omega, radius, plane)
     rate = -v_normal
     normal = penalty_normal_force(sinkage + prediction_steps * step_s * rate, rate, stiffness, damping)
     diagnostics = np.zeros(4)
@@ -98,17 +98,27 @@ def penalty_wheel_step(centre, rotation, velocity, omega, heights, x_min, y_min,
     return normal * e_z + friction, cross3(lever, friction), diagnostics
 
 
+# the diagnostics of the penalty and rigid tiers
+SINGLE_POINT_DIAGNOSTICS = (
+    Diagnostic("sinkage_m", "m", "penetration of the lowest rim point below the contact plane"),
+    Diagnostic("slip", "1", "longitudinal slip (omega R - v) / max(omega R, v)"),
+    Diagnostic("wheel_load_N", "N", "normal contact force"),
+    Diagnostic("friction_force_N", "N", "magnitude of the tangential (friction) force"))
+
+
 class PenaltySlave(ContactSlave):
-    diagnostic_names = ("sinkage_m", "slip", "wheel_load_N", "friction_force_N")
+    Parameters = PenaltyParameters
+    info = SlaveInfo(terrain=CONTACT_PLANE, diagnostics=SINGLE_POINT_DIAGNOSTICS,
+                     stiffness_parameter="stiffness_N_per_m")
 
     def __init__(self, params: PenaltyParameters | None = None):
         self.params = params or PenaltyParameters()
 
-    def do_step(self, t_s, step_s, state):
-        p, w, tr = self.params, self.wheel, self.terrain
+    def do_step(self, step):
+        p, w, state = self.params, self.wheel, step.state
         force, torque, diagnostics = penalty_wheel_step(
-            state.position_m, state.rotation, state.velocity_m_per_s, state.angular_velocity_rad_per_s, tr.heights,
-            tr.x_min_m, tr.y_min_m, tr.spacing_m, w.radius_m, w.width_m, step_s, p.stiffness_N_per_m,
-            p.damping_N_s_per_m, p.friction_coefficient, p.friction_regularization_m_per_s, p.slip_speed_eps_m_per_s,
-            p.prediction_steps, w.mass_kg / 3.0)
-        return StepResult(Wrench(force, torque), dict(zip(self.diagnostic_names, diagnostics.tolist())))
+            state.position_m, state.rotation, state.velocity_m_per_s, state.angular_velocity_rad_per_s,
+            step.plane.values, w.radius_m, step.step_s, p.stiffness_N_per_m, p.damping_N_s_per_m,
+            p.friction_coefficient, p.friction_regularization_m_per_s, p.slip_speed_eps_m_per_s, p.prediction_steps,
+            w.mass_kg / 3.0)
+        return StepResult(Wrench(force, torque), diagnostics)

@@ -25,11 +25,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-from cosim.contract import StepResult, Wrench
+from cosim.contract import CONTACT_PLANE, SlaveInfo, StepResult, Wrench
 from cosim.slave import ContactSlave
 
 from .geometry import ContactFrame, cross3, slip_ratio
-from .penalty import penalty_normal_force, rim_point_velocity
+from .penalty import SINGLE_POINT_DIAGNOSTICS, penalty_normal_force, rim_point_velocity
 
 STICK_PROPORTIONAL_GAIN = 1.0
 STICK_INTEGRAL_GAIN = 0.2
@@ -86,7 +86,9 @@ def clip_to_friction_cone(tangential_force, normal_force, mu):
 
 
 class RigidSlave(ContactSlave):
-    diagnostic_names = ("sinkage_m", "slip", "wheel_load_N", "friction_force_N")
+    Parameters = RigidParameters
+    info = SlaveInfo(terrain=CONTACT_PLANE, diagnostics=SINGLE_POINT_DIAGNOSTICS,
+                     stiffness_parameter="stiffness_per_step")
 
     def __init__(self, params: RigidParameters | None = None):
         self.params = params or RigidParameters()
@@ -99,9 +101,9 @@ class RigidSlave(ContactSlave):
         self.tangential_force = np.zeros(3)
         self.previous_slip_velocity = np.zeros(3)
 
-    def do_step(self, t_s, step_s, state):
-        p, radius = self.params, self.wheel.radius_m
-        frame = ContactFrame(state, radius, self.wheel.width_m, self.terrain)
+    def do_step(self, step):
+        p, radius, state, step_s = self.params, self.wheel.radius_m, step.state, step.step_s
+        frame = ContactFrame(state, radius, step.plane)
         slip = slip_ratio(frame.spin_rad_per_s, radius, frame.v_forward, p.slip_speed_eps_m_per_s)
         omega = p.stiffness_per_step / step_s
         stiffness = self.mass_kg * omega * omega
@@ -115,8 +117,7 @@ class RigidSlave(ContactSlave):
         if normal == 0.0:
             self.tangential_force[:] = 0.0
             self.previous_slip_velocity[:] = 0.0
-            return StepResult(Wrench(), {"sinkage_m": max(frame.sinkage_m, 0.0), "slip": slip, "wheel_load_N": 0.0,
-                                         "friction_force_N": 0.0})
+            return StepResult(Wrench(), np.array([max(frame.sinkage_m, 0.0), slip, 0.0, 0.0]))
         v_tangential, lever = rim_point_velocity(state.velocity_m_per_s, state.angular_velocity_rad_per_s, frame.e_z,
                                                  frame.sinkage_m, radius)
         gain = self.tangential_mass_kg / step_s
@@ -125,6 +126,5 @@ class RigidSlave(ContactSlave):
         self.tangential_force = clip_to_friction_cone(wanted, normal, p.friction_coefficient)
         self.previous_slip_velocity = v_tangential
         force = normal * frame.e_z + self.tangential_force
-        return StepResult(Wrench(force, cross3(lever, self.tangential_force)), {
-            "sinkage_m": max(frame.sinkage_m, 0.0), "slip": slip, "wheel_load_N": normal,
-            "friction_force_N": float(np.linalg.norm(self.tangential_force))})
+        return StepResult(Wrench(force, cross3(lever, self.tangential_force)), np.array([
+            max(frame.sinkage_m, 0.0), slip, normal, float(np.linalg.norm(self.tangential_force))]))

@@ -4,7 +4,5 @@ from cosim.slave import ContactSlave
 
 
 class ZeroSlave(ContactSlave):
-    diagnostic_names = ()
-
-    def do_step(self, t_s, step_s, state):
+    def do_step(self, step):
         return StepResult(Wrench())

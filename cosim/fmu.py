@@ -42,28 +42,20 @@ from xml.etree import ElementTree
 
 import numpy as np
 
-from .contract import StepResult, Wrench
+from .contract import (CONTACT_PLANE, DIMENSIONLESS, NO_TERRAIN, TORQUE_UNITS, Diagnostic, SlaveInfo, StepResult,
+                       Wrench, units_from_name)
 from .errors import ConfigError, SimulationError
 from .slave import ContactSlave
-from .terrain import wheel_contact
 
 LOG = logging.getLogger("cosim.fmu")
 
-_TORQUE_UNITS = ("N.m", "N*m", "Nm", "N·m")
-_DIMENSIONLESS = ("1", "")
+_TORQUE_UNITS, _DIMENSIONLESS = TORQUE_UNITS, DIMENSIONLESS
 # expected unit per contract quantity (the first spelling is the one error messages name)
 _UNITS = {"position": ("m",), "rotation": _DIMENSIONLESS, "velocity": ("m/s",), "angular_velocity": ("rad/s", "1/s"),
           "terrain_point": ("m",), "terrain_normal": _DIMENSIONLESS, "terrain_height": ("m",),
           "force": ("N",), "torque": _TORQUE_UNITS}
 _SIZES = {"position": 3, "rotation": 9, "velocity": 3, "angular_velocity": 3, "terrain_point": 3,
           "terrain_normal": 3, "terrain_height": 1, "force": 3, "torque": 3}
-# a quantity's unit follows from its name's suffix (`wheel_load_N`: N); no known suffix: dimensionless
-_SUFFIX_UNITS = sorted((("_rad_per_s", ("rad/s", "1/s")), ("_m_per_s", ("m/s",)), ("_m_per_s2", ("m/s2",)),
-                        ("_N_per_m", ("N/m",)), ("_N_s_per_m", ("N.s/m",)), ("_kg_per_m3", ("kg/m3",)),
-                        ("_N_per_m_n1", ("N/m^(n+1)",)), ("_N_per_m_n2", ("N/m^(n+2)",)), ("_Nm", _TORQUE_UNITS),
-                        ("_m2", ("m2",)), ("_m3", ("m3",)), ("_rad", ("rad",)), ("_deg", ("deg",)),
-                        ("_Pa", ("Pa", "N/m2")), ("_kg", ("kg",)), ("_N", ("N",)), ("_m", ("m",)), ("_s", ("s",))),
-                       key=lambda entry: -len(entry[0]))  # longest first: `_m_per_s` before `_s`
 # soil field -> {FMU unit: factor from the contract's value}; None: any unit (the Bekker moduli's depends on n)
 _SOIL_UNITS = {"k_c_N_per_m_n1": None, "k_phi_N_per_m_n2": None, "n": {"1": 1.0, "": 1.0},
                "cohesion_Pa": {"Pa": 1.0, "N/m2": 1.0, "kPa": 1e-3},
@@ -109,12 +101,6 @@ class FmuConfig:
     @classmethod
     def from_config(cls, section, base_dir: Path) -> "FmuConfig":
         return read_fmu_config(section, base_dir)
-
-
-def units_from_name(name: str) -> tuple[str, ...]:
-    """The units a quantity called ``name`` may have, from its suffix (``wheel_load_N``: N; first: the
-    spelling to write)."""
-    return next((units for suffix, units in _SUFFIX_UNITS if name.endswith(suffix)), _DIMENSIONLESS)
 
 
 @contextmanager
@@ -379,13 +365,24 @@ def _text(value) -> str:
     return value.decode("utf-8", "replace") if isinstance(value, bytes) else str(value)
 
 
+def fmu_slave_info(config: FmuConfig) -> SlaveInfo:
+    """An FMU's declaration: the contact plane if a terrain input is mapped, and its diagnostics (units from the names' suffixes; further recorded outputs ``fmu.NAME`` as they come)."""
+    terrain_inputs = {m.quantity for m in config.inputs} & {"terrain_point", "terrain_normal", "terrain_height"}
+    diagnostics = tuple(Diagnostic(key, units_from_name(key)[0], f"FMU output {name}") for key, name in config.diagnostics)
+    recorded = tuple(Diagnostic(f"fmu.{r}", units_from_name(f"fmu.{r}")[0], f"FMU output {r}") for r in config.record)
+    return SlaveInfo(terrain=CONTACT_PLANE if terrain_inputs else NO_TERRAIN,
+                     diagnostics=diagnostics + recorded)
+
+
 class FmuSlave(ContactSlave):
     """Runs one FMU instance per wheel."""
+
+    Parameters = FmuConfig
 
     def __init__(self, config: FmuConfig):
         self.config = config
         self.name = Path(config.path).name
-        self.diagnostic_names = tuple(k for k, _ in config.diagnostics) + tuple(f"fmu.{r}" for r in config.record)
+        self.info = fmu_slave_info(config)
         self.fmu = None
         self.unzipped = None
         self.time_s = 0.0
@@ -394,11 +391,11 @@ class FmuSlave(ContactSlave):
         self.initialised = False  # only an initialised instance that never failed may be terminated
 
     # -- lifecycle ---------------------------------------------------------------------------------
-    def setup(self, wheel, terrain):
+    def setup(self, wheel, soil):
         from fmpy import extract
         from fmpy.model_description import read_model_description
 
-        super().setup(wheel, terrain)
+        super().setup(wheel, soil)
         description = read_model_description(self.config.path, validate=False)
         self.description = description
         self.fmi2 = description.fmiVersion.startswith("2")
@@ -418,14 +415,14 @@ class FmuSlave(ContactSlave):
             self._release()
             raise SimulationError(f"FMU {self.name} of wheel {wheel.wheel_id!r}: {self.phase} failed: "
                                   f"{self.failure_reason or exc}") from None
-        self._bind(description, terrain)
+        self._bind(description, soil)
 
-    def _bind(self, description, terrain):
+    def _bind(self, description, soil):
         refs = {v.name: v.valueReference for v in description.modelVariables}
         config, booleans = self.config, self.config.booleans
         self.inputs = {m.quantity: m for m in config.inputs}
         self.outputs = {m.quantity: m for m in config.outputs}
-        soil_value = {s: s.factor * float(getattr(terrain.soil, s.field)) for s in config.soil}
+        soil_value = {s: s.factor * float(getattr(soil, s.field)) for s in config.soil}
         soil_inputs = [s for s in config.soil if s.causality == "input"]  # set every step with the pose
         soil_parameters = [s for s in config.soil if s.causality == "parameter"]  # set before initialisation
         input_refs = [refs[n] for m in config.inputs for n in m.variables] + [refs[s.variable] for s in soil_inputs]
@@ -587,7 +584,7 @@ class FmuSlave(ContactSlave):
             self.unzipped = None
 
     # -- stepping ----------------------------------------------------------------------------------
-    def _input_values(self, state):
+    def _input_values(self, state, plane):
         rotation = state.rotation  # body -> world
         values = []
         for quantity, m in self.inputs.items():
@@ -602,28 +599,20 @@ class FmuSlave(ContactSlave):
             elif quantity == "angular_velocity":
                 w = state.angular_velocity_rad_per_s
                 values += (rotation.T @ w if m.frame == "wheel" else w).tolist()
-            else:
-                values += self._terrain_values(quantity, state)
+            elif quantity == "terrain_point":
+                values += plane.point_m.tolist()
+            elif quantity == "terrain_normal":
+                values += plane.normal.tolist()
+            else:  # terrain_height: the surface under the wheel centre
+                values.append(plane.surface_height_m)
         return values + self.soil_values
 
-    def _terrain_values(self, quantity, state):
-        if self._plane is None:
-            c, a, tr = state.position_m, state.axle, self.terrain
-            self._plane = wheel_contact(c[0], c[1], c[2], a[0], a[1], a[2], self.wheel.radius_m, self.wheel.width_m,
-                                        tr.heights, tr.x_min_m, tr.y_min_m, tr.spacing_m)
-        _, nx, ny, nz, px, py, pz, _ = self._plane
-        if quantity == "terrain_point":
-            return [px, py, pz]
-        if quantity == "terrain_normal":
-            return [nx, ny, nz]
-        return [self.terrain.height_at(state.position_m[0], state.position_m[1])]
-
-    def do_step(self, t_s, step_s, state):
+    def do_step(self, step):
+        t_s, step_s, state = step.t_s, step.step_s, step.state
         self.time_s = t_s
-        self._plane = None
         self._call = 0
         try:
-            self._in_values[:] = self._input_values(state)
+            self._in_values[:] = self._input_values(state, step.plane)
             values = self._exchange(t_s, step_s)
         except SimulationError:
             self.initialised = False
@@ -638,8 +627,7 @@ class FmuSlave(ContactSlave):
                                   f"after {self._call_names[1]} at t={t_s:.6g} s")
         force = self._to_world(np.array(values[0:3]), self.outputs["force"], state)
         torque = self._to_world(np.array(values[3:6]), self.outputs["torque"], state)
-        return StepResult(Wrench(force, torque),
-                          dict(zip(self.diagnostic_names, [values[i] for i in self.diagnostic_index])))
+        return StepResult(Wrench(force, torque), np.array([values[i] for i in self.diagnostic_index], dtype=float))
 
     @staticmethod
     def _to_world(vector, mapping, state):

@@ -11,7 +11,8 @@ One communication (macro) step n, t_n = t0 + n*h (integer counter, never accumul
                          master integrates [t_n, t_n+1) in `substeps` solver steps
 
 The master owns the integration loop (Exudyn's solver) and calls ``macro_step(n)`` at every t_n; the
-orchestrator owns time, the terrain, the slaves and the observers.
+orchestrator owns time, the terrain, the slaves and the observers. After the run (also a failed one) every
+slave's ``end()`` and then the master's ``end()`` are called, and the observers are closed.
 """
 from __future__ import annotations
 
@@ -27,10 +28,6 @@ from .terrain import HeightField
 
 
 
-# the parameter that sets a tier's contact stiffness, named in the hint when the master's solver fails
-_STIFFNESS_KEYS = {"penalty": "stiffness_N_per_m", "rigid": "stiffness_per_step", "scm": "elastic_modulus_Pa_per_m"}
-
-
 class Master(Protocol):
     wheel_ids: list[str]
 
@@ -43,6 +40,8 @@ class Master(Protocol):
     def observe(self) -> dict[str, float]: ...
 
     def advance(self, t0_s: float, step_s: float, n_steps: int, at_communication_point) -> None: ...
+
+    def end(self) -> None: ...
 
 
 class Observer(Protocol):
@@ -81,9 +80,12 @@ class FixedStepOrchestrator:
             error = exc
             raise
         finally:
-            for proxy in self.slaves:
-                proxy.end()
-            self._close_observers(error)
+            try:
+                for proxy in self.slaves:
+                    proxy.end()
+                self.master.end()
+            finally:
+                self._close_observers(error)
 
     def divergence_hint(self) -> str:
         """Which wheel most likely made the master's solver fail, and what to change."""
@@ -94,7 +96,7 @@ class FixedStepOrchestrator:
         proxy = self.slaves[k]
         return (f"largest contact force on wheel {proxy.wheel_id!r} ({proxy.kind}): {forces[k]:.3g} N; its contact "
                 f"is probably too stiff for the step h = {self.step_s:g} s: lower its stiffness "
-                f"({_STIFFNESS_KEYS.get(proxy.kind, 'contact parameters')}) or simulation.communication_step_s")
+                f"({proxy.info.stiffness_parameter or 'contact parameters'}) or simulation.communication_step_s")
 
     def macro_step(self, n: int) -> None:
         t = self.time(n)

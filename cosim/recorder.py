@@ -23,6 +23,10 @@ _STATE_COLUMNS = ("x_m", "y_m", "z_m", "vx_m_per_s", "vy_m_per_s", "vz_m_per_s",
 _WRENCH_COLUMNS = ("force_x_N", "force_y_N", "force_z_N", "torque_x_Nm", "torque_y_Nm", "torque_z_Nm")
 
 
+def _index(names, name) -> int:
+    return names.index(name) if name in names else -1
+
+
 class CsvRecorder:
     def __init__(self, path, wheel_ids, diagnostic_names: dict[str, tuple[str, ...]], n_steps: int,
                  every_n_steps: int = 1, flush_every_rows: int = 50):
@@ -33,6 +37,9 @@ class CsvRecorder:
         self.wheel_ids = list(wheel_ids)
         self.extra = {w: tuple(d for d in diagnostic_names.get(w, ()) if d not in STANDARD_DIAGNOSTICS)
                       for w in self.wheel_ids}
+        # per wheel, the index in its slave's diagnostics of each column (standard ones, then its own); -1: none
+        self._columns_index = [[_index(diagnostic_names.get(w, ()), d) for d in (*STANDARD_DIAGNOSTICS, *self.extra[w])]
+                               for w in self.wheel_ids]
         self._file = self._open()
         self._writer = None
         self.last_time_s = None  # of the last row written
@@ -65,12 +72,12 @@ class CsvRecorder:
                 row += [math.nan] * (len(_WRENCH_COLUMNS) + len(STANDARD_DIAGNOSTICS) + len(self.extra[w]))
                 continue
             row += [*result.wrench.force_N, *result.wrench.torque_Nm]
-            diag = result.diagnostics
-            row += [diag.get(d, math.nan) for d in STANDARD_DIAGNOSTICS]
-            row += [diag.get(d, math.nan) for d in self.extra[w]]
-            for key in self.sums[w]:
-                value = diag.get(key, math.nan)
-                self.sums[w][key] += value
+            diag = result.diagnostics.tolist()
+            values = [diag[k] if k >= 0 else math.nan for k in self._columns_index[i]]
+            row += values
+            sums = self.sums[w]
+            for key, value in zip(STANDARD_DIAGNOSTICS, values):
+                sums[key] += value
         if results:
             self.samples += 1
         self._write([f"{v:.10g}" for v in row], t_s, flush=(self.rows + 1) % self.flush_every == 0)

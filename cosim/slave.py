@@ -1,13 +1,18 @@
-"""The contact-slave lifecycle and the proxy that enforces it.
+"""The contact-slave lifecycle and the proxy that serves it the terrain and checks what it returns.
 
 Call order, enforced by :class:`SlaveProxy` (libcosim's setup -> start -> do_step* -> end)::
 
-    setup(wheel, terrain)   once: geometry, the shared terrain handle, parameters already given
-    start(t0_s)             once: initial time, before the first step
-    do_step(t_s, h_s, state) -> StepResult     every communication step, t_s = t0 + n*h_s
-    end()                   once: release resources; after it nothing else may be called
+    setup(wheel, soil)          once: the wheel geometry and the terrain's soil (plain data)
+    start(t0_s)                 once: initial time, before the first step
+    do_step(StepInput) -> StepResult    every communication step, t_s = t0 + n*h_s
+    end()                       once: release resources; after it nothing else may be called
 
-``get_state`` / ``set_state`` exist only for slaves whose ``can_get_set_state`` is True (they can be
+A slave declares what it needs in its class attribute ``info`` (:class:`cosim.contract.SlaveInfo`) and its
+parameter dataclass in ``Parameters`` (None: none). It never holds the shared terrain: the proxy cuts out
+the contact plane or the window it asked for, and stages the window changes a deforming slave returns;
+the orchestrator commits them once per step, after every slave stepped.
+
+``get_state`` / ``set_state`` exist only for slaves whose ``info.can_save_state`` is True (they can be
 rolled back, e.g. for iterative coupling); the others raise :class:`SlaveStateNotSupported`.
 """
 from __future__ import annotations
@@ -15,8 +20,12 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 
-from .contract import StepResult, WheelSpec, WheelState
+import numpy as np
+
+from .contract import (CONTACT_PLANE, INITIAL_HEIGHT_LAYER, TERRAIN_WINDOW, ContactPlane, SlaveInfo, StepInput,
+                       StepResult, TerrainWindow, WheelSpec, WheelState)
 from .errors import SimulationError
+from .terrain import contact_plane, footprint_window
 
 
 class LifecycleError(RuntimeError):
@@ -28,26 +37,30 @@ class SlaveStateNotSupported(RuntimeError):
 
 
 class ContactSlave(ABC):
-    """A wheel-ground contact model: wheel pose and twist in, wrench on the wheel out."""
+    """A wheel-ground contact model: wheel pose and twist (and the terrain it asked for) in, wrench out."""
 
-    #: names of the per-step diagnostics this slave reports (units in the names)
-    diagnostic_names: tuple[str, ...] = ()
-    #: True when get_state/set_state are implemented
-    can_get_set_state: bool = False
-    #: True when the slave takes soil parameters (``soil=`` at construction, default: the terrain's)
-    uses_soil: bool = False
+    #: what the slave needs and reports (a subclass may set its own in __init__, e.g. a margin from its parameters)
+    info: SlaveInfo = SlaveInfo()
+    #: the parameter dataclass the slave is constructed with (its fields carry their bounds); None: none
+    Parameters = None
 
-    def setup(self, wheel: WheelSpec, terrain) -> None:
-        """Receive the wheel geometry and the shared terrain; default keeps both."""
+    def setup(self, wheel: WheelSpec, soil) -> None:
+        """Receive the wheel geometry and the terrain's soil parameters (plain data); default keeps both."""
         self.wheel = wheel
-        self.terrain = terrain
+        self.terrain_soil = soil
 
     def start(self, t0_s: float) -> None:
         """Called once before the first step."""
 
     @abstractmethod
-    def do_step(self, t_s: float, step_s: float, state: WheelState) -> StepResult:
-        """The wrench held over [t_s, t_s + step_s) for the wheel state at t_s, and the diagnostics."""
+    def do_step(self, step: StepInput) -> StepResult:
+        """The wrench held over [step.t_s, step.t_s + step.step_s) for the wheel state at step.t_s.
+
+        Timing rule: the state is the master's at t_s; the wrench acts from t_s until the next step; the
+        terrain data is the soil as committed after the previous step (never a sibling's changes of this
+        step). Diagnostics in the order of ``info.diagnostics``; a deforming slave returns its changes as
+        deltas on its window's nodes.
+        """
 
     def end(self) -> None:
         """Release resources."""
@@ -63,7 +76,7 @@ _CREATED, _SET_UP, _STARTED, _ENDED = "created", "set up", "started", "ended"
 
 
 class SlaveProxy:
-    """Wraps one slave: enforces the call order and checks what comes back.
+    """Wraps one slave: enforces the call order, serves the terrain it declared, checks and stages its result.
 
     The orchestrator only talks to proxies, so an in-process slave, an FMU and a remote slave look the
     same to it (mosaik's proxy idea).
@@ -74,10 +87,10 @@ class SlaveProxy:
         self.slave = slave
         self.kind = kind or type(slave).__name__
         self.phase = _CREATED
-
-    @property
-    def diagnostic_names(self) -> tuple[str, ...]:
-        return tuple(self.slave.diagnostic_names)
+        self.info: SlaveInfo = slave.info
+        self.diagnostic_names = self.info.diagnostic_names
+        self._n_diagnostics = len(self.diagnostic_names)
+        self._changeable = frozenset(self.info.layer_names) - {INITIAL_HEIGHT_LAYER}
 
     def _require(self, call: str, *allowed: str) -> None:
         if self.phase not in allowed:
@@ -86,7 +99,12 @@ class SlaveProxy:
 
     def setup(self, wheel: WheelSpec, terrain) -> None:
         self._require("setup", _CREATED)
-        self.slave.setup(wheel, terrain)
+        self.wheel, self.terrain = wheel, terrain
+        for spec in self.info.window_layers:
+            if spec.name != INITIAL_HEIGHT_LAYER:
+                terrain.layer(spec.name, np.dtype(spec.dtype))  # made (zeros) before the first window is cut
+        self._window_half_length_m = wheel.radius_m + wheel.grouser_height_m
+        self.slave.setup(wheel, terrain.soil)
         self.phase = _SET_UP
 
     def start(self, t0_s: float) -> None:
@@ -96,16 +114,64 @@ class SlaveProxy:
 
     def do_step(self, t_s: float, step_s: float, state: WheelState) -> StepResult:
         self._require("do_step", _STARTED)
-        result = self.slave.do_step(t_s, step_s, state)
+        terrain_need = self.info.terrain
+        plane = self._plane(state) if terrain_need == CONTACT_PLANE else None
+        window = self._window(state) if terrain_need == TERRAIN_WINDOW else None
+        result = self.slave.do_step(StepInput(t_s, step_s, state, plane, window))
+        self._check(result, t_s, window)
+        if result.terrain_changes:
+            self._stage(result.terrain_changes, window)
+        return result
+
+    # -- terrain served ----------------------------------------------------------------------------------
+    def _plane(self, state: WheelState) -> ContactPlane:
+        c, a, tr, w = state.position_m, state.rotation[:, 1], self.terrain, self.wheel
+        return ContactPlane(contact_plane(c[0], c[1], c[2], a[0], a[1], a[2], w.radius_m, w.width_m, tr.heights,
+                                          tr.x_min_m, tr.y_min_m, tr.spacing_m))
+
+    def _window(self, state: WheelState) -> TerrainWindow:
+        c, a, tr = state.position_m, state.rotation[:, 1], self.terrain
+        nx, ny = tr.heights.shape
+        i0, i1, j0, j1 = footprint_window(c[0], c[1], a[0], a[1], self._window_half_length_m,
+                                          0.5 * self.wheel.width_m, self.info.window_margin_nodes, tr.x_min_m,
+                                          tr.y_min_m, tr.spacing_m, nx, ny)
+        return TerrainWindow(i0, j0, tr.x_min_m, tr.y_min_m, tr.spacing_m,
+                             tr.window(i0, i1, j0, j1, self.info.layer_names))
+
+    # -- what comes back ---------------------------------------------------------------------------------
+    def _check(self, result: StepResult, t_s: float, window) -> None:
         wrench = result.wrench
         if not math.isfinite(float(wrench.force_N.sum() + wrench.torque_Nm.sum())):  # NaN or inf anywhere
             raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} returned a "
                                   f"non-finite wrench {wrench.to_array().tolist()} at t={t_s:.6g} s")
-        for name, value in result.diagnostics.items():
-            if not math.isfinite(value):
-                raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} returned "
-                                      f"diagnostic {name}={value} at t={t_s:.6g} s")
-        return result
+        diagnostics = result.diagnostics
+        if diagnostics.shape != (self._n_diagnostics,):
+            raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} returned "
+                                  f"{diagnostics.size} diagnostics at t={t_s:.6g} s; it declares "
+                                  f"{self._n_diagnostics}: {', '.join(self.diagnostic_names)}")
+        if self._n_diagnostics and not math.isfinite(float(diagnostics.sum())):
+            k = int(np.flatnonzero(~np.isfinite(diagnostics))[0])
+            raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} returned diagnostic "
+                                  f"{self.diagnostic_names[k]}={diagnostics[k]} at t={t_s:.6g} s")
+        if result.terrain_changes and not self.info.deforms_terrain:
+            raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} returned terrain changes "
+                                  f"at t={t_s:.6g} s but does not declare deforms_terrain")
+
+    def _stage(self, changes: dict, window: TerrainWindow) -> None:
+        shape = window.shape
+        for layer, delta in changes.items():
+            if layer not in self._changeable:
+                raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} changed terrain layer "
+                                      f"{layer!r}; it may change {', '.join(sorted(self._changeable))}")
+            if delta.shape != shape:
+                raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r}: change of layer "
+                                      f"{layer!r} has shape {delta.shape}, its window {shape}")
+            if not math.isfinite(float(delta.sum())):
+                raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r}: change of layer "
+                                      f"{layer!r} holds NaN or infinite values")
+        if shape[0] and shape[1]:
+            for layer, delta in changes.items():
+                self.terrain.stage_change(self.wheel_id, layer, window.i0, window.j0, delta)
 
     def end(self) -> None:
         if self.phase == _ENDED:
@@ -115,12 +181,12 @@ class SlaveProxy:
 
     def get_state(self):
         self._require("get_state", _SET_UP, _STARTED)
-        if not self.slave.can_get_set_state:
+        if not self.info.can_save_state:
             raise SlaveStateNotSupported(f"slave {self.kind!r} of wheel {self.wheel_id!r} cannot save its state")
         return self.slave.get_state()
 
     def set_state(self, saved) -> None:
         self._require("set_state", _SET_UP, _STARTED)
-        if not self.slave.can_get_set_state:
+        if not self.info.can_save_state:
             raise SlaveStateNotSupported(f"slave {self.kind!r} of wheel {self.wheel_id!r} cannot restore a state")
         self.slave.set_state(saved)

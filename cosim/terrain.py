@@ -121,12 +121,12 @@ def _down_in_wheel_plane(ax, ay, az, nx, ny, nz):
 
 
 @njit
-def wheel_contact(cx, cy, cz, ax, ay, az, radius, width, heights, x_min, y_min, spacing):
-    """Reduce the wheel-terrain contact to one plane.
+def contact_plane(cx, cy, cz, ax, ay, az, radius, width, heights, x_min, y_min, spacing):
+    """Reduce the wheel-terrain contact to one plane, packed as ContactPlane.values (8 floats).
 
-    Returns (sinkage_m, nx, ny, nz, px, py, pz, n_points): the depth of the lowest rim point below the
-    contact plane (negative: a gap), the plane's upward unit normal, a point of the plane (the mean
-    surface point under the contact), and the number of rim samples in contact.
+    [point 3, normal 3, surface height under the centre, rim samples in contact]: the plane's upward unit
+    normal, a point of it (the mean surface point under the contact), the height of the surface under the
+    centre and the number of rim samples in contact (0: the plane is the surface under the centre).
     """
     h0, nx, ny, nz = bilinear_surface(heights, x_min, y_min, spacing, cx, cy)
     dx, dy, dz, _ = _down_in_wheel_plane(ax, ay, az, nx, ny, nz)
@@ -159,11 +159,40 @@ def wheel_contact(cx, cy, cz, ax, ay, az, radius, width, heights, x_min, y_min, 
         px, py, pz = sx / wsum, sy / wsum, sz / wsum
     else:
         px, py, pz = cx, cy, h0
-    _, _, _, perp = _down_in_wheel_plane(ax, ay, az, nx, ny, nz)
-    height_of_centre = (cx - px) * nx + (cy - py) * ny + (cz - pz) * nz
-    sinkage = radius * perp - height_of_centre
-    return sinkage, nx, ny, nz, px, py, pz, count
+    plane = np.empty(8)
+    plane[0], plane[1], plane[2] = px, py, pz
+    plane[3], plane[4], plane[5] = nx, ny, nz
+    plane[6], plane[7] = h0, count
+    return plane
 
+
+@njit
+def plane_sinkage(cx, cy, cz, ax, ay, az, radius, plane):
+    """Depth of the lowest rim point of the wheel (centre c, axle a) below the contact plane (negative: a gap)."""
+    nx, ny, nz = plane[3], plane[4], plane[5]
+    _, _, _, perp = _down_in_wheel_plane(ax, ay, az, nx, ny, nz)
+    height_of_centre = (cx - plane[0]) * nx + (cy - plane[1]) * ny + (cz - plane[2]) * nz
+    return radius * perp - height_of_centre
+
+
+@njit
+def footprint_window(cx, cy, axle_x, axle_y, half_length, half_width, margin, x_min, y_min, spacing, nx, ny):
+    """Node range [i0, i1) x [j0, j1) of a wheel's footprint window (SlaveInfo, terrain "window").
+
+    The footprint's bounding box along the horizontal heading (forward half-length, lateral half-width)
+    plus ``margin`` nodes, cut at the grid's edge.
+    """
+    fx, fy = axle_y, -axle_x  # forward = axle x z (horizontal)
+    fnorm = math.sqrt(fx * fx + fy * fy)
+    fx, fy = fx / fnorm, fy / fnorm
+    lx, ly = -fy, fx  # horizontal lateral = z x forward
+    reach_x = half_length * abs(fx) + half_width * abs(lx)
+    reach_y = half_length * abs(fy) + half_width * abs(ly)
+    i0 = max(int(math.floor((cx - reach_x - x_min) / spacing)) - margin, 0)
+    i1 = min(int(math.ceil((cx + reach_x - x_min) / spacing)) + margin + 1, nx)
+    j0 = max(int(math.floor((cy - reach_y - y_min) / spacing)) - margin, 0)
+    j1 = min(int(math.ceil((cy + reach_y - y_min) / spacing)) + margin + 1, ny)
+    return i0, max(i1, i0), j0, max(j1, j0)
 
 
 class HeightField:
@@ -221,6 +250,16 @@ class HeightField:
         if name not in self.layers:
             self.layers[name] = np.zeros(self.heights.shape, dtype=dtype)
         return self.layers[name]
+
+    def window(self, i0: int, i1: int, j0: int, j1: int, names) -> dict[str, np.ndarray]:
+        """Read-only views of the named layers on nodes [i0:i1, j0:j1] ("initial_height": the undisturbed surface)."""
+        views = {}
+        for name in names:
+            layer = self.initial_heights if name == "initial_height" else self.layers[name]
+            view = layer[i0:i1, j0:j1]
+            view.flags.writeable = False
+            views[name] = view
+        return views
 
     @property
     def memory_bytes(self) -> int:

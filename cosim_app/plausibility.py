@@ -224,17 +224,25 @@ CHECK_EVERY_STEPS = 50
 _NO_FORCE_N = 1e-6
 
 
+def _diagnostic(result, index: dict[str, int], name: str):
+    k = index.get(name)
+    return None if k is None else float(result.diagnostics[k])
+
+
 class PlausibilityGuard:
     """Run-time checks of every wheel (and of the chassis, if the master has ``chassis_corners_m``).
 
-    ``radii_m`` maps wheel id -> radius; ``policies`` maps check name -> stop|warn|off (CHECKS);
-    ``warnings`` starts with ``initial_warnings`` (the input's) and collects the run's, one line each.
-    Reads the states and results only: results do not change.
+    ``radii_m`` maps wheel id -> radius; ``diagnostic_names`` wheel id -> its slave's diagnostic names (the
+    sinkage and load checks read ``sinkage_m`` and ``wheel_load_N`` where a slave reports them);
+    ``policies`` maps check name -> stop|warn|off (CHECKS); ``warnings`` starts with ``initial_warnings``
+    (the input's) and collects the run's, one line each. Reads the states and results only: results do not
+    change.
     """
 
-    def __init__(self, terrain, radii_m: dict[str, float], policies: dict[str, str] | None = None,
-                 initial_warnings=()):
+    def __init__(self, terrain, radii_m: dict[str, float], diagnostic_names: dict[str, tuple[str, ...]],
+                 policies: dict[str, str] | None = None, initial_warnings=()):
         self.terrain, self.radii_m = terrain, dict(radii_m)
+        self._index = {w: {name: k for k, name in enumerate(names)} for w, names in diagnostic_names.items()}
         self.policies = {**CHECKS, **(policies or {})}
         self.warnings: list[str] = list(initial_warnings)
         self._warned: set[tuple[str, str]] = set()
@@ -265,12 +273,13 @@ class PlausibilityGuard:
             self._report("below_surface_no_contact", wid, t_s,
                          f"centre {h - z:.4g} m below the terrain surface (z={z:.4g} m, surface {h:.4g} m at "
                          f"x={x:.4g} m, y={y:.4g} m) with no contact force: the contact lost the wheel")
-        sinkage = result.diagnostics.get("sinkage_m")
+        index = self._index.get(wid, {})
+        sinkage = _diagnostic(result, index, "sinkage_m")
         if sinkage is not None and sinkage > radius:
             self._report("sinkage_beyond_radius", wid, t_s,
                          f"sinkage {sinkage:.4g} m beyond the radius {radius:g} m (the soil cannot carry the wheel; "
                          f"Bekker-Wong is undefined there)")
-        load = result.diagnostics.get("wheel_load_N")
+        load = _diagnostic(result, index, "wheel_load_N")
         normal_force = fx * nx + fy * ny + fz * nz
         # only where the force is mostly normal, so that the surface normal is the contact's
         if (load is not None and load * normal_force < 0 and abs(load) > _NO_FORCE_N

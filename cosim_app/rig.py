@@ -347,7 +347,7 @@ def assemble_rig_point(rig: RigSpec, point: RigPoint):
     contacts: tuple[ContactSpec, ...] = rig.tiers[point.tier]
     slaves = [SlaveProxy(wid, make_slave(c), c.type) for wid, c in zip(master.wheel_ids, contacts)]
     averages = RigAverages(rig, point, terrain, slaves)
-    guard = _plausibility_guard(rig, terrain, master)
+    guard = _plausibility_guard(rig, terrain, master, slaves)
     config = {"rig": rig.source, "run": {"tier": point.tier, rig.setpoint_column: point.setpoint,
                                          "settle_steps": point.settle_steps, "average_steps": point.average_steps}}
     parts = RunParts(f"{rig.name}_{point.tier}_{point.label}", sim, terrain, master, slaves,
@@ -356,11 +356,12 @@ def assemble_rig_point(rig: RigSpec, point: RigPoint):
     return parts, averages
 
 
-def _plausibility_guard(rig: RigSpec, terrain, master) -> PlausibilityGuard:
+def _plausibility_guard(rig: RigSpec, terrain, master, slaves) -> PlausibilityGuard:
     """The run-time checks, starting with the file's warnings (logged here: assembly runs inside run.log)."""
     for warning in rig.warnings:
         logging.getLogger("cosim").warning("%s", warning)
-    return PlausibilityGuard(terrain, {s.wheel_id: s.radius_m for s in master.wheel_specs()}, rig.checks, rig.warnings)
+    return PlausibilityGuard(terrain, {s.wheel_id: s.radius_m for s in master.wheel_specs()},
+                             {p.wheel_id: p.diagnostic_names for p in slaves}, rig.checks, rig.warnings)
 
 
 def run_rig_point(rig: RigSpec, tier: str, setpoint: float, out_dir, progress: bool = False) -> list[dict]:

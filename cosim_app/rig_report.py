@@ -43,7 +43,9 @@ class RigAverages:
         self.rig, self.point, self.terrain = rig, point, terrain
         self.first_n, self.end_n = point.settle_steps, point.total_steps
         self.contacts = [s.kind for s in slaves]
-        self.slave_geometry = [tuple(d for d in _SLAVE_GEOMETRY if d in s.diagnostic_names) for s in slaves]
+        # per slave, (name, index in its diagnostics) of the patch geometry it reports
+        self.slave_geometry = [tuple((d, s.diagnostic_names.index(d)) for d in _SLAVE_GEOMETRY if d in s.diagnostic_names)
+                               for s in slaves]
         self.sums = [dict.fromkeys(_SUMS + _SLAVE_GEOMETRY, 0.0) for _ in slaves]
         self.carriage_drawbar_sum_N = 0.0
         self.samples = 0
@@ -67,8 +69,8 @@ class RigAverages:
             sums["force_z_N"] += result.wrench.force_N[2]
             sums["drive_torque_Nm"] += readings[f"{wid}.drive_torque_Nm"]
             sums["rig_drawbar_N"] += readings[f"{wid}.rig_drawbar_N"]
-            for name in self.slave_geometry[k]:
-                sums[name] += result.diagnostics[name]
+            for name, index in self.slave_geometry[k]:
+                sums[name] += result.diagnostics[index]
         self.carriage_drawbar_sum_N += readings["carriage.drawbar_N"]
         self.samples += 1
 
@@ -122,7 +124,7 @@ class RigAverages:
         entry = math.acos(1.0 - min(max(depth_ahead_m, 0.0), radius) / radius)
         values = {"entry_angle_rad": entry, "contact_length_m": radius * math.sin(entry)}
         from_slave = self.slave_geometry[k]
-        for name in from_slave:
+        for name, _ in from_slave:
             values[name] = mean[name]
         values["contact_geometry"] = "slave" if len(from_slave) == len(_SLAVE_GEOMETRY) else \
             ("slave+geometric" if from_slave else "geometric")

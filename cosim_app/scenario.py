@@ -167,7 +167,8 @@ def assemble_scenario(scenario: Scenario) -> RunParts:
     slaves = build_slaves(scenario)
     for warning in scenario.warnings:  # assembly runs with run.log open
         logging.getLogger("cosim").warning("%s", warning)
-    guard = PlausibilityGuard(terrain, {s.wheel_id: s.radius_m for s in master.wheel_specs()}, scenario.checks,
+    guard = PlausibilityGuard(terrain, {s.wheel_id: s.radius_m for s in master.wheel_specs()},
+                              {p.wheel_id: p.diagnostic_names for p in slaves}, scenario.checks,
                               scenario.warnings)
     return RunParts(scenario.name, scenario.simulation, terrain, master, slaves,
                     {w.wheel_id: w.contact.type for w in scenario.wheels}, scenario.source,
