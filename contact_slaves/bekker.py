@@ -156,14 +156,15 @@ class BekkerParameters:
     # Bekker's b: "patch" = smaller dimension of the contact patch (the seed paper), "wheel_width" = the
     # wheel width (Wong's rigid-wheel formulas, the closed-form sinkage)
     characteristic_width: str = field(default="patch", metadata={"choices": ("patch", "wheel_width")})
-    theta_m_a0: float = 0.0
-    theta_m_a1: float = 0.0
-    rebound_ratio: float = 0.0  # theta_2 = -rebound_ratio * theta_1
-    normal_damping_N_s_per_m: float = 200.0  # sinkage-rate damping; Bekker soil is not elastic
+    theta_m_a0: float = field(default=0.0, metadata={"min": 0.0})
+    theta_m_a1: float = field(default=0.0, metadata={"min": 0.0})
+    rebound_ratio: float = field(default=0.0, metadata={"min": 0.0, "max": 1.0})  # theta_2 = -rebound_ratio * theta_1
+    # sinkage-rate damping; Bekker soil is not elastic
+    normal_damping_N_s_per_m: float = field(default=200.0, metadata={"min": 0.0})
     # Shear and compaction resistance are ramped in below this speed. It is a regularised Coulomb law:
     # held over a 1 ms step it is stable only if F_shear h / (2 m eps) < 1, i.e. eps >~ 0.01 m/s for
     # a few hundred N on a 25 kg wheel share (measured: 1 mm/s makes a parked rover chatter).
-    slip_speed_eps_m_per_s: float = 0.02
+    slip_speed_eps_m_per_s: float = field(default=0.02, metadata={"min_exclusive": 0.0})
     grousers: bool = True
 
 

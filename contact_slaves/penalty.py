@@ -16,7 +16,7 @@ with 0.5 (tests/test_penalty_rigid.py).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -30,12 +30,12 @@ from .geometry import cross3, contact_kinematics, slip_ratio
 
 @dataclass(frozen=True)
 class PenaltyParameters:
-    stiffness_N_per_m: float = 2.0e5
-    damping_N_s_per_m: float = 500.0
-    friction_coefficient: float = 0.6
-    friction_regularization_m_per_s: float = 0.02
-    slip_speed_eps_m_per_s: float = 1e-3
-    prediction_steps: float = 1.0
+    stiffness_N_per_m: float = field(default=2.0e5, metadata={"min_exclusive": 0.0})
+    damping_N_s_per_m: float = field(default=500.0, metadata={"min": 0.0})
+    friction_coefficient: float = field(default=0.6, metadata={"min": 0.0})
+    friction_regularization_m_per_s: float = field(default=0.02, metadata={"min_exclusive": 0.0})
+    slip_speed_eps_m_per_s: float = field(default=1e-3, metadata={"min_exclusive": 0.0})
+    prediction_steps: float = field(default=1.0, metadata={"min": 0.0})
 
 
 @njit

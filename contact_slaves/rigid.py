@@ -20,7 +20,7 @@ m_eff is the wheel's supported mass (WheelSpec.supported_mass_kg) unless given.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import brentq
@@ -37,12 +37,13 @@ STICK_INTEGRAL_GAIN = 0.2
 
 @dataclass(frozen=True)
 class RigidParameters:
-    restitution: float = 0.3
-    friction_coefficient: float = 0.6
-    stiffness_per_step: float = 0.3  # omega_h * h of the contact spring
-    effective_mass_kg: float | None = None  # default: WheelSpec.supported_mass_kg
-    prediction_steps: float = 1.0
-    slip_speed_eps_m_per_s: float = 1e-3
+    restitution: float = field(default=0.3, metadata={"min": 0.0, "max": 1.0})
+    friction_coefficient: float = field(default=0.6, metadata={"min": 0.0})
+    stiffness_per_step: float = field(default=0.3, metadata={"min_exclusive": 0.0})  # omega_h * h of the contact spring
+    # None: WheelSpec.supported_mass_kg
+    effective_mass_kg: float | None = field(default=None, metadata={"min_exclusive": 0.0})
+    prediction_steps: float = field(default=1.0, metadata={"min": 0.0})
+    slip_speed_eps_m_per_s: float = field(default=1e-3, metadata={"min_exclusive": 0.0})
 
 
 def clamped_dashpot_restitution(zeta: float) -> float:

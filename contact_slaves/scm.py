@@ -97,11 +97,11 @@ class ScmParameters:
     # the rig (R = b = 0.125 m, 245 N, LETE sand): a fixed 2e8 Pa/m lets the soil rebound behind the
     # bottom (about 0.5 mm), the rear arc carries load and the wheel sinks 9 % less than the Bekker tier;
     # at the cap the sinkage agrees within 1 %.
-    elastic_modulus_Pa_per_m: float | None = None
-    stiffness_per_step: float = 0.3
+    elastic_modulus_Pa_per_m: float | None = field(default=None, metadata={"min_exclusive": 0.0})
+    stiffness_per_step: float = field(default=0.3, metadata={"min_exclusive": 0.0})
     # damping ratio of the elastic branch (the wheel on its elastic patch, with m_eff); measured: the
     # 1.5e4 Pa s/m of a fixed coefficient left a parked rover ringing at +-4 % of its load
-    elastic_damping_ratio: float = 0.5
+    elastic_damping_ratio: float = field(default=0.5, metadata={"min": 0.0})
     bulldozing: bool = True
     # Share of the plastically displaced volume moved to the rim; the rest is compaction (1: none, volume
     # conserved). Chosen by validation against Bekker's bulldozing-resistance formula (Bekker 1956, with
@@ -110,14 +110,15 @@ class ScmParameters:
     # resists less than the formula at every fraction, the more the larger the fraction; but above 0.5
     # the ring deposit feeds back into the body (a parked paper-rover wheel rings at 4 % of its load
     # with 0.75 and hops with 1.0). So the default is the largest fraction that settles: 0.5.
-    bulldozing_flow_fraction: float = 0.5
+    bulldozing_flow_fraction: float = field(default=0.5, metadata={"min": 0.0})
     erosion: bool = True
-    erosion_iterations: int = 30
-    erosion_tolerance_m: float = 1e-5  # 0.03 deg of slope at a 1 cm grid
-    margin_nodes: int = 6  # window margin beyond the footprint (ring + erosion); 4 left a pile steeper than repose at the window edge
-    grouser_thickness_m: float = 0.005
-    prediction_steps: float = 1.0
-    slip_speed_eps_m_per_s: float = 0.02
+    erosion_iterations: int = field(default=30, metadata={"min": 0})
+    erosion_tolerance_m: float = field(default=1e-5, metadata={"min": 0.0})  # 0.03 deg of slope at a 1 cm grid
+    # window margin beyond the footprint (ring + erosion); 4 left a pile steeper than repose at the window edge
+    margin_nodes: int = field(default=6, metadata={"min": 0})
+    grouser_thickness_m: float = field(default=0.005, metadata={"min_exclusive": 0.0})
+    prediction_steps: float = field(default=1.0, metadata={"min": 0.0})
+    slip_speed_eps_m_per_s: float = field(default=0.02, metadata={"min_exclusive": 0.0})
     # Direction of the normal stress: "wheel_normal" (along the wheel surface normal on the true facet
     # area: the discrete Wong-Reece arc) or "terrain_normal" (along the node's terrain normal on the
     # projected cell area, shear in the terrain's tangent plane, as Project Chrono's SCMTerrain).
@@ -687,6 +688,8 @@ def scm_layers(terrain):
 
 class ScmSlave(ContactSlave):
     """SCM contact of one wheel on the shared deformable terrain."""
+
+    Parameters = ScmParameters
 
     uses_soil = True
 

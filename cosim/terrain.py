@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -31,16 +31,17 @@ class SoilParameters:
     of 1500 kg/m^3 (Wong 2008 quotes 1.5-1.7 t/m^3 for dry sands) and a repose angle equal to phi.
     """
 
-    k_c_N_per_m_n1: float = 7075.0
-    k_phi_N_per_m_n2: float = 29850.0
-    n: float = 0.83
-    cohesion_Pa: float = 170.0
-    friction_angle_deg: float = 38.0
-    shear_modulus_K_m: float = 0.0178
-    density_kg_per_m3: float = 1500.0
+    # bounds in the field metadata, read by the YAML layer (cosim_app.config): min >=, min_exclusive >, max_exclusive <
+    k_c_N_per_m_n1: float = field(default=7075.0, metadata={"min": 0.0})
+    k_phi_N_per_m_n2: float = field(default=29850.0, metadata={"min_exclusive": 0.0})
+    n: float = field(default=0.83, metadata={"min_exclusive": 0.0})
+    cohesion_Pa: float = field(default=170.0, metadata={"min": 0.0})
+    friction_angle_deg: float = field(default=38.0, metadata={"min": 0.0, "max_exclusive": 90.0})
+    shear_modulus_K_m: float = field(default=0.0178, metadata={"min_exclusive": 0.0})
+    density_kg_per_m3: float = field(default=1500.0, metadata={"min_exclusive": 0.0})
     # Steepest slope loose soil keeps (SCM erosion). None: the friction angle, as the angle of repose
     # of a loose cohesionless soil is close to its angle of internal friction.
-    repose_angle_deg: float | None = None
+    repose_angle_deg: float | None = field(default=None, metadata={"min_exclusive": 0.0, "max_exclusive": 90.0})
 
     @property
     def friction_angle_rad(self) -> float:

@@ -19,12 +19,6 @@ from cosim.interrupt import PENDING, stop_on_signals
 from .run_folder import EXPERIMENT_OUTPUTS, RIG_OUTPUTS, RUN_OUTPUTS, VALIDATION_OUTPUTS, claimed_folder
 
 
-def _slave_types():
-    from contact_slaves import SLAVE_TYPES
-
-    return SLAVE_TYPES
-
-
 def _print_summary(summary, out_dir):
     print(f"scenario {summary['scenario']}: simulated {summary['simulated_time_s']:.3f} s in "
           f"{summary['steps']} steps; wall {summary['wall_time_s']:.2f} s, cpu {summary['cpu_time_s']:.2f} s "
@@ -235,7 +229,7 @@ def _read_scenario(path, data):
     if is_experiment_data(data):
         raise ConfigError("setups", f"an experiment file: run it with `cosim experiment {path}`")
     path = Path(path)
-    return parse_scenario(data, _slave_types(), path.parent, path.stem)
+    return parse_scenario(data, path.parent, path.stem)
 
 
 def _validate(args) -> int:

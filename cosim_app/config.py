@@ -9,8 +9,10 @@ terrain and rover parameters, and per wheel a contact type with its parameter va
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,26 +20,25 @@ from typing import Any
 import yaml
 
 from cosim.errors import ConfigError
-from .plausibility import check_scenario, read_checks
+from cosim.fmu import units_from_name
 from cosim.terrain import SoilParameters
+from master import DriveParameters, RoverParameters, SolverParameters, WheelParameters
+
+from . import registry
+from .plausibility import check_scenario, read_checks
 
 GRAVITY_PRESETS_M_PER_S2 = {"earth": 9.81, "moon": 1.62, "mars": 3.71}
 TERRAIN_TYPES = ("flat", "ramp", "height_map")
 
-# Numeric parameters that may be negative (positions, signed rates and torques); all others must be
-# >= 0, and those in _STRICTLY_POSITIVE must be > 0.
-_SIGNED = {"height_m", "ramp_start_x_m", "start_x_m", "start_y_m", "angular_velocity_rad_per_s", "torque_Nm",
-           "initial_speed_m_per_s", "ramp_angle_deg", "t0_s", "mount_position_m", "origin_m", "track_y_m",
-           "drawbar_loads_N"}
-_MAX_90 = {"friction_angle_deg", "repose_angle_deg"}
-_STRICTLY_POSITIVE = {
-    "end_time_s", "communication_step_s", "spacing_m", "radius_m", "width_m", "mass_kg", "chassis_mass_kg",
-    "k_phi_N_per_m_n2", "n", "shear_modulus_K_m", "density_kg_per_m3", "stiffness_N_per_m",
-    "friction_regularization_m_per_s", "slip_speed_eps_m_per_s", "servo_gain_Nm_s_per_rad", "torque_limit_Nm",
-    "gravity_m_per_s2", "effective_mass_kg", "spectral_radius", "newton_relative_tolerance", "repose_angle_deg",
-    "elastic_modulus_Pa_per_m", "grouser_thickness_m", "stiffness_per_step", "vertical_load_N", "slider_mass_kg",
-    "horizontal_carriage_mass_kg", "pass_spacing_m", "settle_travel_m", "average_travel_m", "settle_s", "average_s"}
-_MAX_ONE = {"restitution", "position_correction", "spectral_radius", "rebound_ratio"}
+# Bounds of a number, written next to it: in its dataclass field's metadata, or where a key that is no field
+# is read. {"min": v}: >= v; {"min_exclusive": v}: > v; {"max": v}: <= v; {"max_exclusive": v}: < v;
+# {"signed": True}: any real. Every number declares a lower bound or signed (a new parameter must not get
+# ">= 0" silently); on a tuple field the bounds hold for each element. Strings list their {"choices": (...)}.
+SIGNED = {"signed": True}
+NON_NEGATIVE = {"min": 0.0}
+POSITIVE = {"min_exclusive": 0.0}
+_LOWER_BOUND_KEYS = ("min", "min_exclusive", "signed")
+_NUMERIC_ANNOTATION = re.compile(r"\b(float|int)\b")
 
 
 def _type_name(value) -> str:
@@ -70,16 +71,15 @@ class _Section:
             return default
         return self.data[key]
 
-    def number(self, key, default=dataclasses.MISSING) -> float:
+    def number(self, key, bounds: Mapping, default=dataclasses.MISSING) -> float:
         value = self.raw(key, default)
-        return check_number(value, self.key_path(key), key)
+        return check_number(value, self.key_path(key), bounds)
 
-    def integer(self, key, default=dataclasses.MISSING, minimum=0) -> int:
+    def integer(self, key, bounds: Mapping, default=dataclasses.MISSING) -> int:
         value = self.raw(key, default)
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(self.key_path(key), f"expected an integer, got {_type_name(value)} {value!r}")
-        if value < minimum:
-            raise ConfigError(self.key_path(key), f"must be >= {minimum}, got {value}")
+        check_bounds(value, self.key_path(key), bounds)
         return value
 
     def boolean(self, key, default=dataclasses.MISSING) -> bool:
@@ -96,11 +96,12 @@ class _Section:
             raise ConfigError(self.key_path(key), f"unknown value {value!r}; expected one of {', '.join(choices)}")
         return value
 
-    def vector(self, key, length, default=dataclasses.MISSING) -> tuple[float, ...]:
+    def vector(self, key, length, bounds: Mapping, default=dataclasses.MISSING) -> tuple[float, ...]:
+        """A list of ``length`` numbers, each within ``bounds``."""
         value = self.raw(key, default)
         if not isinstance(value, (list, tuple)) or len(value) != length:
             raise ConfigError(self.key_path(key), f"expected a list of {length} numbers, got {value!r}")
-        return tuple(check_number(v, f"{self.key_path(key)}[{i}]", key) for i, v in enumerate(value))
+        return tuple(check_number(v, f"{self.key_path(key)}[{i}]", bounds) for i, v in enumerate(value))
 
     def section(self, key, required=False) -> "_Section":
         return _Section(self.raw(key, dataclasses.MISSING if required else {}), self.key_path(key))
@@ -118,25 +119,62 @@ class _Section:
             raise ConfigError(self.key_path(unknown[0]), f"unknown key; known keys here: {known}")
 
 
-def check_number(value, path: str, name: str) -> float:
+def check_number(value, path: str, bounds: Mapping) -> float:
+    """``value`` as a finite float within ``bounds`` (see SIGNED), or a ConfigError at ``path``."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(path, f"expected a number, got {_type_name(value)} {value!r}")
     value = float(value)
     if not math.isfinite(value):
         raise ConfigError(path, f"must be finite, got {value}")
-    if name in _STRICTLY_POSITIVE and value <= 0:
-        raise ConfigError(path, f"must be > 0, got {value:g}")
-    if name not in _SIGNED and value < 0:
-        raise ConfigError(path, f"must be >= 0, got {value:g}")
-    if name in _MAX_ONE and value > 1:
-        raise ConfigError(path, f"must be <= 1, got {value:g}")
-    if name in _MAX_90 and not value < 90:
-        raise ConfigError(path, f"must be below 90 deg, got {value:g}")
+    check_bounds(value, path, bounds)
     return value
 
 
+def check_bounds(value, path: str, bounds: Mapping) -> None:
+    if not any(key in bounds for key in _LOWER_BOUND_KEYS):
+        raise TypeError(f"{path}: its bounds declare no lower bound (min, min_exclusive or signed): {dict(bounds)}")
+    if "min_exclusive" in bounds and not value > bounds["min_exclusive"]:
+        raise ConfigError(path, f"must be > {bounds['min_exclusive']:g}, got {value:g}")
+    if "min" in bounds and value < bounds["min"]:
+        raise ConfigError(path, f"must be >= {bounds['min']:g}, got {value:g}")
+    if "max" in bounds and value > bounds["max"]:
+        raise ConfigError(path, f"must be <= {bounds['max']:g}, got {value:g}")
+    if "max_exclusive" in bounds and not value < bounds["max_exclusive"]:
+        raise ConfigError(path, f"must be below {bounds['max_exclusive']:g}{_unit_of(path)}, got {value:g}")
+
+
+def _unit_of(path: str) -> str:
+    """" deg" for friction_angle_deg: the unit the key's name ends in, for the message."""
+    unit = units_from_name(re.sub(r"\[\d+\]$", "", path).rsplit(".", 1)[-1])[0]
+    return "" if unit == "1" else f" {unit}"
+
+
+@functools.cache
+def unbounded_fields(cls) -> tuple[str, ...]:
+    """The numeric fields of dataclass ``cls`` (by their annotation) whose metadata declares no lower bound."""
+    return tuple(f.name for f in dataclasses.fields(cls)
+                 if _NUMERIC_ANNOTATION.search(f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type)))
+                 and not any(key in f.metadata for key in _LOWER_BOUND_KEYS))
+
+
+def require_bounds(cls) -> None:
+    """A TypeError if a numeric field of dataclass ``cls`` declares no bounds in its metadata."""
+    missing = unbounded_fields(cls)
+    if missing:
+        raise TypeError(f"{cls.__qualname__} ({cls.__module__}): the numeric field(s) {', '.join(missing)} declare "
+                        f"no bounds; write them in the field metadata, e.g. field(default=1.0, metadata={{'min': 0.0}}) "
+                        f"(min, min_exclusive or signed; optionally max, max_exclusive)")
+
+
+def field_bounds(cls, name: str) -> Mapping:
+    """The bounds field ``name`` of dataclass ``cls`` declares."""
+    return next(f.metadata for f in dataclasses.fields(cls) if f.name == name)
+
+
 def read_dataclass(section: _Section, cls, base=None):
-    """Fill dataclass ``cls`` from ``section``: every key must be a field, values typed like the defaults."""
+    """Fill dataclass ``cls`` from ``section``: every key must be a field, values typed like the defaults and
+    within the bounds of the field's metadata."""
+    require_bounds(cls)
     base = base or cls()
     values = {}
     for f in dataclasses.fields(cls):
@@ -146,11 +184,11 @@ def read_dataclass(section: _Section, cls, base=None):
         if isinstance(default, bool):
             values[f.name] = section.boolean(f.name)
         elif isinstance(default, int):
-            values[f.name] = section.integer(f.name)
+            values[f.name] = section.integer(f.name, f.metadata)
         elif isinstance(default, str):
             values[f.name] = section.string(f.name, choices=f.metadata.get("choices"))
         else:  # float or None (optional number)
-            values[f.name] = section.number(f.name)
+            values[f.name] = section.number(f.name, f.metadata)
     section.done()
     return dataclasses.replace(base, **values)
 
@@ -179,14 +217,18 @@ def read_soil(section: _Section, base: SoilParameters | None = None) -> SoilPara
 # -- scenario ----------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class SimulationSettings:
-    end_time_s: float = 20.0
-    communication_step_s: float = 1e-3
-    master_substeps: int = 1
-    integrator: str = "generalized_alpha"
-    spectral_radius: float = 0.8
-    newton_relative_tolerance: float = 1e-6
-    record_every_steps: int = 10
-    t0_s: float = 0.0
+    end_time_s: float = field(default=20.0, metadata=POSITIVE)
+    communication_step_s: float = field(default=1e-3, metadata=POSITIVE)
+    # the solver's settings: defaults and bounds of master.SolverParameters
+    master_substeps: int = field(default=SolverParameters.substeps, metadata=field_bounds(SolverParameters, "substeps"))
+    integrator: str = field(default=SolverParameters.integrator,
+                            metadata=field_bounds(SolverParameters, "integrator"))
+    spectral_radius: float = field(default=SolverParameters.spectral_radius,
+                                   metadata=field_bounds(SolverParameters, "spectral_radius"))
+    newton_relative_tolerance: float = field(default=SolverParameters.newton_relative_tolerance,
+                                             metadata=field_bounds(SolverParameters, "newton_relative_tolerance"))
+    record_every_steps: int = field(default=10, metadata={"min": 1})
+    t0_s: float = field(default=0.0, metadata=SIGNED)
 
     @property
     def n_steps(self) -> int:
@@ -208,8 +250,9 @@ class TerrainSpec:
 
 @dataclass(frozen=True)
 class ContactSpec:
-    type: str
-    params: Any  # the slave type's parameter dataclass
+    type: str  # as the YAML writes it: a name of cosim_app.registry.SLAVES or module:Class
+    slave_class: type  # a cosim.slave.ContactSlave subclass
+    params: Any  # an instance of the slave class's Parameters dataclass (None: it takes none)
     soil: SoilParameters | None = None  # None: the terrain's soil
 
 
@@ -237,22 +280,21 @@ class Scenario:
     checks: dict = field(default_factory=dict)  # run-time check name -> stop|warn|off (cosim_app.plausibility.CHECKS)
 
 
-_WHEEL_GEOMETRY = {"radius_m": 0.125, "width_m": 0.125, "mass_kg": 2.0, "grouser_count": 12,
-                   "grouser_height_m": 0.010}
-_DRIVE_DEFAULTS = {"mode": "velocity", "angular_velocity_rad_per_s": 1.0, "torque_limit_Nm": 30.0,
-                   "servo_gain_Nm_s_per_rad": 200.0, "torque_Nm": 0.0}
-_ROVER_DEFAULTS = {"chassis_mass_kg": 46.0, "start_x_m": 0.5, "start_y_m": 0.0, "clearance_m": 0.0,
-                   "initial_speed_m_per_s": 0.0}
-DRIVE_MODES = ("velocity", "torque", "free")
+# The keys of rover.wheel_defaults / rover.wheels[i] (besides id, mount, drive and contact), of drive and of
+# rover: the fields of master's parameter dataclasses, with their defaults and bounds.
+_WHEEL_GEOMETRY_FIELDS = tuple(f for f in dataclasses.fields(WheelParameters)
+                               if f.name not in ("wheel_id", "mount_position_m", "drive"))
+_DRIVE_FIELDS = dataclasses.fields(DriveParameters)
+_ROVER_FIELDS = tuple(f for f in dataclasses.fields(RoverParameters) if f.name not in ("wheels", "gravity_m_per_s2"))
+
+
+def wheel_geometry_defaults() -> dict:
+    """radius_m, width_m, mass_kg, grouser_count, grouser_height_m as master.WheelParameters has them."""
+    return {f.name: f.default for f in _WHEEL_GEOMETRY_FIELDS}
 
 
 def _read_simulation(s: _Section) -> SimulationSettings:
     sim = read_dataclass(s, SimulationSettings)
-    if sim.integrator not in ("generalized_alpha", "trapezoidal"):
-        raise ConfigError(s.key_path("integrator"), f"unknown value {sim.integrator!r}; expected generalized_alpha or trapezoidal")
-    if sim.master_substeps < 1 or sim.record_every_steps < 1:
-        bad = "master_substeps" if sim.master_substeps < 1 else "record_every_steps"
-        raise ConfigError(s.key_path(bad), "must be >= 1")
     if sim.end_time_s <= sim.t0_s:
         raise ConfigError(s.key_path("end_time_s"), f"must be greater than t0_s={sim.t0_s:g}")
     ratio = (sim.end_time_s - sim.t0_s) / sim.communication_step_s
@@ -266,7 +308,7 @@ def _read_gravity(top: _Section) -> float:
     if top.has("gravity") and top.has("gravity_m_per_s2"):
         raise ConfigError("gravity", "give either gravity (earth, moon, mars) or gravity_m_per_s2, not both")
     if top.has("gravity_m_per_s2"):
-        return top.number("gravity_m_per_s2")
+        return top.number("gravity_m_per_s2", field_bounds(RoverParameters, "gravity_m_per_s2"))
     return GRAVITY_PRESETS_M_PER_S2[top.string("gravity", "earth", choices=tuple(GRAVITY_PRESETS_M_PER_S2))]
 
 
@@ -274,7 +316,7 @@ def _read_range(s: _Section, key) -> tuple[float, float]:
     value = s.raw(key)
     if not isinstance(value, (list, tuple)) or len(value) != 2:
         raise ConfigError(s.key_path(key), f"expected [min, max] in m, got {value!r}")
-    pair = tuple(check_number(v, f"{s.key_path(key)}[{i}]", "height_m") for i, v in enumerate(value))
+    pair = tuple(check_number(v, f"{s.key_path(key)}[{i}]", SIGNED) for i, v in enumerate(value))
     if pair[1] <= pair[0]:
         raise ConfigError(s.key_path(key), f"max must exceed min, got {list(pair)}")
     return pair
@@ -283,14 +325,14 @@ def _read_range(s: _Section, key) -> tuple[float, float]:
 def _read_terrain(s: _Section, base_dir: Path) -> TerrainSpec:
     kind = s.string("type", choices=TERRAIN_TYPES)
     soil = read_soil(s.section("soil"))
-    spacing = s.number("spacing_m", 0.01)
-    spec = dict(type=kind, spacing_m=spacing, soil=soil, height_m=s.number("height_m", 0.0))
+    spacing = s.number("spacing_m", POSITIVE, 0.01)
+    spec = dict(type=kind, spacing_m=spacing, soil=soil, height_m=s.number("height_m", SIGNED, 0.0))
     if kind == "height_map":
         path = s.string("file")
         resolved = (base_dir / path) if not Path(path).is_absolute() else Path(path)
         if not resolved.is_file():
             raise ConfigError(s.key_path("file"), f"height map file not found: {resolved}")
-        origin = s.vector("origin_m", 2, (0.0, 0.0))
+        origin = s.vector("origin_m", 2, SIGNED, (0.0, 0.0))
         spec.update(file=str(resolved), x_range_m=(origin[0], origin[0]), y_range_m=(origin[1], origin[1]))
     else:
         spec.update(x_range_m=_read_range(s, "x_range_m"), y_range_m=_read_range(s, "y_range_m"))
@@ -299,40 +341,59 @@ def _read_terrain(s: _Section, base_dir: Path) -> TerrainSpec:
             if (high - low) / spacing > 20000:
                 raise ConfigError(s.key_path(key), f"{(high - low) / spacing:.0f} nodes per axis at spacing_m={spacing:g}; at most 20000")
     if kind == "ramp":
-        spec.update(ramp_start_x_m=s.number("ramp_start_x_m"), ramp_angle_deg=s.number("ramp_angle_deg"))
+        spec.update(ramp_start_x_m=s.number("ramp_start_x_m", SIGNED), ramp_angle_deg=s.number("ramp_angle_deg", SIGNED))
         if not -60 <= spec["ramp_angle_deg"] <= 60:
             raise ConfigError(s.key_path("ramp_angle_deg"), f"must be within [-60, 60] deg, got {spec['ramp_angle_deg']:g}")
     s.done()
     return TerrainSpec(**spec)
 
 
-def _read_contact(s: _Section, slave_types: dict, base_dir: Path) -> ContactSpec:
-    kind = s.string("type", choices=sorted(slave_types))
-    params_cls = slave_types[kind][1]
+def _read_contact(s: _Section, base_dir: Path) -> ContactSpec:
+    """A contact mapping: its ``type`` (cosim_app.registry) and the type's parameters; ``base_dir`` is the YAML
+    file's folder, where a ``module:Class`` type's module is looked for first."""
+    kind = s.raw("type")
+    slave_cls = registry.slave_class(kind, s.key_path("type"), base_dir)
+    params_cls = registry.parameters_class(slave_cls)
     soil = read_soil(s.section("soil")) if s.has("soil") else None
     if params_cls is None:
         s.done()
-        return ContactSpec(kind, None, soil)
+        return ContactSpec(kind, slave_cls, None, soil)
     if hasattr(params_cls, "from_config"):  # structured parameters (FMU variable mappings)
-        return ContactSpec(kind, params_cls.from_config(s, base_dir), soil)
-    return ContactSpec(kind, read_dataclass(s, params_cls), soil)
+        return ContactSpec(kind, slave_cls, params_cls.from_config(s, base_dir), soil)
+    try:
+        require_bounds(params_cls)
+    except TypeError as exc:  # a tier's own parameters, found when a scenario first names the tier
+        raise ConfigError(s.key_path("type"), f"{kind!r}: {exc}") from None
+    return ContactSpec(kind, slave_cls, read_dataclass(s, params_cls), soil)
+
+
+def _read_fields(s: _Section, fields, values: dict) -> dict:
+    """``values`` updated with the keys of ``s`` that are among the dataclass ``fields``, typed and bounded as
+    the fields declare (a tuple default: a list of as many numbers)."""
+    values = dict(values)
+    for f in fields:
+        if not s.has(f.name):
+            continue
+        default = values[f.name]
+        if isinstance(default, bool):
+            values[f.name] = s.boolean(f.name)
+        elif isinstance(default, int):
+            values[f.name] = s.integer(f.name, f.metadata)
+        elif isinstance(default, str):
+            values[f.name] = s.string(f.name, choices=f.metadata.get("choices"))
+        elif isinstance(default, tuple):
+            values[f.name] = s.vector(f.name, len(default), f.metadata)
+        else:
+            values[f.name] = s.number(f.name, f.metadata)
+    return values
 
 
 def _read_geometry(s: _Section, base: dict) -> dict:
-    geometry = dict(base)
-    for key, default in base.items():
-        if s.has(key):
-            geometry[key] = s.integer(key) if isinstance(default, int) else s.number(key)
-    return geometry
+    return _read_fields(s, _WHEEL_GEOMETRY_FIELDS, base)
 
 
 def _read_drive(s: _Section, base: dict) -> dict:
-    drive = dict(base)
-    if s.has("mode"):
-        drive["mode"] = s.string("mode", choices=DRIVE_MODES)
-    for key in base:
-        if key != "mode" and s.has(key):
-            drive[key] = s.number(key)
+    drive = _read_fields(s, _DRIVE_FIELDS, base)
     s.done()
     return drive
 
@@ -347,23 +408,14 @@ def _merge_contact(defaults: dict | None, own: dict | None) -> dict | None:
     return {**defaults, **own}
 
 
-def _read_rover(s: _Section, slave_types: dict, base_dir: Path):
-    rover = dict(_ROVER_DEFAULTS)
-    for key in _ROVER_DEFAULTS:
-        if s.has(key):
-            rover[key] = s.number(key)
-    rover["chassis_size_m"] = s.vector("chassis_size_m", 3, (0.6, 0.3, 0.1))
-    for i, v in enumerate(rover["chassis_size_m"]):
-        if v <= 0:
-            raise ConfigError(f"{s.key_path('chassis_size_m')}[{i}]", f"must be > 0, got {v:g}")
-    rover["fixed_chassis"] = s.boolean("fixed_chassis", False)
-    rover["planar"] = s.boolean("planar", False)
+def _read_rover(s: _Section, base_dir: Path):
+    rover = _read_fields(s, _ROVER_FIELDS, {f.name: f.default for f in _ROVER_FIELDS})
     defaults = s.section("wheel_defaults")
-    geometry = _read_geometry(defaults, _WHEEL_GEOMETRY)
-    drive = _read_drive(defaults.section("drive"), _DRIVE_DEFAULTS)
+    geometry = _read_geometry(defaults, wheel_geometry_defaults())
+    drive = _read_drive(defaults.section("drive"), {f.name: f.default for f in _DRIVE_FIELDS})
     default_contact = defaults.raw("contact", None)
     if default_contact is not None:  # checked where it is written, not only under each wheel using it
-        _read_contact(_Section(default_contact, defaults.key_path("contact")), slave_types, base_dir)
+        _read_contact(_Section(default_contact, defaults.key_path("contact")), base_dir)
     defaults.done()
     wheels, seen = [], {}
     for w in s.sections("wheels"):
@@ -377,9 +429,9 @@ def _read_rover(s: _Section, slave_types: dict, base_dir: Path):
         if contact_data is None:
             raise ConfigError(w.key_path("contact"), "missing required field (or set rover.wheel_defaults.contact)")
         wheels.append(WheelEntry(
-            wheel_id=wheel_id, mount_position_m=w.vector("mount_position_m", 3),
+            wheel_id=wheel_id, mount_position_m=w.vector("mount_position_m", 3, field_bounds(WheelParameters, "mount_position_m")),
             geometry=_read_geometry(w, geometry), drive=_read_drive(w.section("drive"), drive),
-            contact=_read_contact(_Section(contact_data, w.key_path("contact")), slave_types, base_dir)))
+            contact=_read_contact(_Section(contact_data, w.key_path("contact")), base_dir)))
         w.done()
     s.done()
     return rover, tuple(wheels)
@@ -388,7 +440,7 @@ def _read_rover(s: _Section, slave_types: dict, base_dir: Path):
 def _read_output(output: _Section, sim: SimulationSettings, name: str) -> tuple[str, float]:
     """``output.dir`` (default results/<name>) and ``output.terrain_snapshot_every_s`` (0: none)."""
     output_dir = output.string("dir", f"results/{name}")
-    snapshot_every = output.number("terrain_snapshot_every_s", 0.0)
+    snapshot_every = output.number("terrain_snapshot_every_s", NON_NEGATIVE, 0.0)
     if snapshot_every > 0:
         steps = snapshot_every / sim.communication_step_s
         if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
@@ -398,13 +450,14 @@ def _read_output(output: _Section, sim: SimulationSettings, name: str) -> tuple[
     return output_dir, snapshot_every
 
 
-def parse_scenario(data, slave_types: dict, base_dir: Path = Path("."), name: str = "scenario") -> Scenario:
-    """Check a scenario mapping; ``slave_types`` maps contact type names to (slave class, params class)."""
+def parse_scenario(data, base_dir: Path = Path("."), name: str = "scenario") -> Scenario:
+    """Check a scenario mapping read from a file in ``base_dir`` (relative paths and tier modules are looked
+    for there)."""
     top = _Section(data, "")
     sim = _read_simulation(top.section("simulation"))
     gravity = _read_gravity(top)
     terrain = _read_terrain(top.section("terrain", required=True), base_dir)
-    rover, wheels = _read_rover(top.section("rover", required=True), slave_types, base_dir)
+    rover, wheels = _read_rover(top.section("rover", required=True), base_dir)
     output_dir, snapshot_every = _read_output(top.section("output"), sim, name)
     checks = read_checks(top.section("checks"))
     scenario_name = top.string("name", name)
@@ -434,9 +487,9 @@ _UniqueKeySafeLoader.add_implicit_resolver(
     "tag:yaml.org,2002:float", re.compile(r"^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"), list("-+0123456789"))
 
 
-def load_scenario(path, slave_types: dict) -> Scenario:
+def load_scenario(path) -> Scenario:
     path = Path(path)
-    return parse_scenario(load_yaml(path), slave_types, path.parent, path.stem)
+    return parse_scenario(load_yaml(path), path.parent, path.stem)
 
 
 def load_yaml(path, what: str = "scenario"):

@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import _read_contact, _Section, load_yaml, parse_scenario
+from .config import NON_NEGATIVE, SimulationSettings, _read_contact, _Section, field_bounds, load_yaml, parse_scenario
 from cosim.errors import ConfigError
 from .experiment_traction import (TRACTION_COLUMNS, TractionSweep, plot_traction, read_traction, rig_data,
                                   run_traction, traction_plan)
@@ -119,9 +119,10 @@ def parse_experiment(data, path: Path) -> Experiment:
     setups = _read_setups(top.section("setups", required=True), scenario_path.parent)
     reference = top.string("reference", next(iter(setups)), choices=tuple(setups))
     windows = top.section("windows", required=True)
-    flat, slope = windows.vector("flat_travel_m", 2), windows.number("slope_last_s")
+    flat, slope = windows.vector("flat_travel_m", 2, NON_NEGATIVE), windows.number("slope_last_s", NON_NEGATIVE)
     windows.done()
-    end_time = top.number("end_time_s", _scenario(base, scenario_path.parent).simulation.end_time_s)
+    end_time = top.number("end_time_s", field_bounds(SimulationSettings, "end_time_s"),
+                          _scenario(base, scenario_path.parent).simulation.end_time_s)
     check_end_time(base, scenario_path.parent, end_time, "end_time_s")
     traction = read_traction(top.section("traction"))
     name = top.string("name", path.stem)
@@ -141,9 +142,7 @@ def _load_base_scenario(scenario_path: Path) -> dict:
 
 
 def _scenario(data: dict, base_dir: Path):
-    from contact_slaves import SLAVE_TYPES
-
-    return parse_scenario(copy.deepcopy(data), SLAVE_TYPES, base_dir)
+    return parse_scenario(copy.deepcopy(data), base_dir)
 
 
 def check_end_time(base: dict, base_dir: Path, end_time_s: float, key: str) -> None:
@@ -157,15 +156,13 @@ def check_end_time(base: dict, base_dir: Path, end_time_s: float, key: str) -> N
 
 def _read_setups(section: _Section, base_dir: Path) -> dict:
     """Setup name -> {wheel id: contact mapping}, every contact checked where the experiment file writes it."""
-    from contact_slaves import SLAVE_TYPES
-
     if not section.data:
         raise ConfigError(section.path, "expected a non-empty mapping of setup name -> {wheel id: contact}")
     setups = {}
     for name in list(section.data):
         wheels = section.section(name, required=True)
         for wheel in list(wheels.data):
-            _read_contact(wheels.section(wheel, required=True), SLAVE_TYPES, base_dir)
+            _read_contact(wheels.section(wheel, required=True), base_dir)
         setups[name] = {wheel: wheels.raw(wheel) for wheel in list(wheels.data)}
         wheels.done()
     section.done()
@@ -187,13 +184,11 @@ def setup_scenario(experiment: Experiment, setup: str, end_time_s: float | None 
 
 def setup_scenarios(experiment: Experiment, end_time_s: float | None = None) -> dict:
     """Setup name -> (scenario mapping, parsed Scenario)."""
-    from contact_slaves import SLAVE_TYPES
-
     scenarios = {}
     for setup in experiment.setups:
         data = setup_scenario(experiment, setup, end_time_s)
         try:
-            scenarios[setup] = (data, parse_scenario(data, SLAVE_TYPES, experiment.base_dir, data["name"]))
+            scenarios[setup] = (data, parse_scenario(data, experiment.base_dir, data["name"]))
         except ConfigError as exc:  # e.g. a setup's contact merged with the scenario's wheel defaults
             raise ConfigError(f"setups.{setup}", f"the scenario with this setup: {exc}") from None
     return scenarios

@@ -25,10 +25,10 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from .config import _merge_contact, _Section, check_number
+from .config import NON_NEGATIVE, POSITIVE, _merge_contact, _Section, check_number, field_bounds
 from cosim.errors import ConfigError
 
 DEFAULT_SLIPS = (0.1, 0.2, 0.3, 0.5, 0.7)
@@ -40,11 +40,13 @@ _RIG_SIMULATION_KEYS = ("communication_step_s", "master_substeps", "integrator",
 class TractionSweep:
     """The experiment file's ``traction`` section."""
 
-    slips: tuple[float, ...] = DEFAULT_SLIPS
-    settle_travel_m: float = 0.15  # carriage travel before the window (a trailing pass: after reaching the rut)
-    average_travel_m: float = 0.1
+    slips: tuple[float, ...] = field(default=DEFAULT_SLIPS, metadata=NON_NEGATIVE)  # each also below 1
+    # carriage travel before the window (a trailing pass: after reaching the rut)
+    settle_travel_m: float = field(default=0.15, metadata=POSITIVE)
+    average_travel_m: float = field(default=0.1, metadata=POSITIVE)
     trailing_in_rut: bool = True
-    pass_spacing_m: float | None = None  # None: the rover's wheelbase (leader's mount x - trailer's)
+    # None: the rover's wheelbase (leader's mount x - trailer's)
+    pass_spacing_m: float | None = field(default=None, metadata=POSITIVE)
 
 
 @dataclass(frozen=True)
@@ -76,15 +78,18 @@ def read_traction(s: _Section) -> TractionSweep:
         raise ConfigError(s.key_path("slips"), f"expected a non-empty list of slips, got {raw!r}")
     slips = []
     for i, value in enumerate(raw):
-        slip = check_number(value, f"{s.key_path('slips')}[{i}]", "slips")
+        slip = check_number(value, f"{s.key_path('slips')}[{i}]", field_bounds(TractionSweep, "slips"))
         if not 0.0 <= slip < 1.0 or slip in slips:
             raise ConfigError(f"{s.key_path('slips')}[{i}]", f"slips are distinct values in [0, 1), got {slip:g}")
         slips.append(slip)
     sweep = TractionSweep(
-        slips=tuple(slips), settle_travel_m=s.number("settle_travel_m", defaults.settle_travel_m),
-        average_travel_m=s.number("average_travel_m", defaults.average_travel_m),
+        slips=tuple(slips),
+        settle_travel_m=s.number("settle_travel_m", field_bounds(TractionSweep, "settle_travel_m"), defaults.settle_travel_m),
+        average_travel_m=s.number("average_travel_m", field_bounds(TractionSweep, "average_travel_m"),
+                                  defaults.average_travel_m),
         trailing_in_rut=s.boolean("trailing_in_rut", defaults.trailing_in_rut),
-        pass_spacing_m=s.number("pass_spacing_m") if s.has("pass_spacing_m") else None)
+        pass_spacing_m=s.number("pass_spacing_m", field_bounds(TractionSweep, "pass_spacing_m"))
+        if s.has("pass_spacing_m") else None)
     s.done()
     return sweep
 

@@ -21,11 +21,15 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .config import (ContactSpec, SimulationSettings, TerrainSpec, _read_contact, _read_geometry, _read_gravity,
-                     _read_output, _read_simulation, _read_terrain, _Section, _WHEEL_GEOMETRY, check_number,
-                     load_yaml)
+from master import SolverParameters
+from master.rig import RigParameters
+
+from .config import (NON_NEGATIVE, POSITIVE, SIGNED, ContactSpec, SimulationSettings, TerrainSpec, _read_contact, _read_geometry,
+                     _read_gravity, _read_output, _read_simulation, _read_terrain, _Section, check_number,
+                     field_bounds, load_yaml, wheel_geometry_defaults)
 from cosim.errors import ConfigError, SimulationError
 from .plausibility import PlausibilityGuard, check_rig, read_checks
+from .registry import make_slave, master_builder
 
 RIG_MODES = ("slip", "towed")
 _NAME = re.compile(r"^[A-Za-z0-9_-]+$")
@@ -107,14 +111,12 @@ def is_rig_data(data) -> bool:
 
 
 def parse_rig(data, base_dir: Path = Path("."), name: str = "rig") -> RigSpec:
-    from contact_slaves import SLAVE_TYPES
-
     top = _Section(data, "")
     sim = _read_rig_simulation(top)
     gravity = _read_gravity(top)
     terrain = _read_terrain(top.section("terrain", required=True), base_dir)
     rig = top.section("rig", required=True)
-    values = _read_rig(rig, gravity, terrain, SLAVE_TYPES, base_dir)
+    values = _read_rig(rig, gravity, terrain, base_dir)
     output_dir, snapshot_every = _read_output(top.section("output"), sim, name)
     checks = read_checks(top.section("checks"))
     rig_name = top.string("name", name)
@@ -133,23 +135,29 @@ def _read_rig_simulation(top: _Section) -> SimulationSettings:
     if s.has("end_time_s"):
         raise ConfigError(s.key_path("end_time_s"), "a rig run lasts its settling plus averaging window; set "
                                                      "rig.settle_travel_m/settle_s and rig.average_travel_m/average_s")
-    step = s.number("communication_step_s", SimulationSettings.communication_step_s)
-    t0 = s.number("t0_s", SimulationSettings.t0_s)
+    step = s.number("communication_step_s", field_bounds(SimulationSettings, "communication_step_s"),
+                    SimulationSettings.communication_step_s)
+    t0 = s.number("t0_s", field_bounds(SimulationSettings, "t0_s"), SimulationSettings.t0_s)
     # a placeholder end (one step) for the shared checks; each run sets its own
     return _read_simulation(_Section({**s.data, "end_time_s": t0 + step}, s.path))
 
 
-def _read_rig(s: _Section, gravity: float, terrain: TerrainSpec, slave_types, base_dir) -> dict:
+def _rig_number(s: _Section, key: str, default=dataclasses.MISSING) -> float:
+    """A rig key that is a field of master.rig.RigParameters, within the field's bounds."""
+    return s.number(key, field_bounds(RigParameters, key), default)
+
+
+def _read_rig(s: _Section, gravity: float, terrain: TerrainSpec, base_dir) -> dict:
     wheel_section = s.section("wheel")
-    wheel = _read_geometry(wheel_section, _WHEEL_GEOMETRY)
+    wheel = _read_geometry(wheel_section, wheel_geometry_defaults())
     wheel_section.done()
-    mode = s.string("mode", "slip", choices=RIG_MODES)
-    omega = s.number("angular_velocity_rad_per_s", 1.0)
+    mode = s.string("mode", RigParameters.mode, choices=field_bounds(RigParameters, "mode")["choices"])
+    omega = s.number("angular_velocity_rad_per_s", SIGNED, 1.0)  # negative: the message below says why
     if omega <= 0:
         raise ConfigError(s.key_path("angular_velocity_rad_per_s"), f"must be > 0 (the rig drives the wheel "
                                                                     f"forward), got {omega:g}")
-    passes = s.integer("passes", 1, minimum=1)
-    spacing = s.number("pass_spacing_m", 0.5)
+    passes = s.integer("passes", field_bounds(RigParameters, "passes"), RigParameters.passes)
+    spacing = _rig_number(s, "pass_spacing_m", RigParameters.pass_spacing_m)
     if passes > 1 and spacing < 2 * wheel["radius_m"]:
         raise ConfigError(s.key_path("pass_spacing_m"), f"{spacing:g} m would make wheels of radius "
                                                         f"{wheel['radius_m']:g} m overlap; at least {2 * wheel['radius_m']:g} m")
@@ -158,10 +166,12 @@ def _read_rig(s: _Section, gravity: float, terrain: TerrainSpec, slave_types, ba
         wheel=wheel, mode=mode, angular_velocity_rad_per_s=omega, passes=passes, pass_spacing_m=spacing,
         setpoints=_read_setpoints(s, mode),
         settle=_read_window(s, "settle_travel_m", "settle_s"), average=_read_window(s, "average_travel_m", "average_s"),
-        start_x_m=s.number("start_x_m", x_min + (passes - 1) * spacing + 2 * wheel["radius_m"]),
-        track_y_m=s.number("track_y_m", 0.0), load_ramp_s=s.number("load_ramp_s", 0.5),
-        horizontal_carriage_mass_kg=s.number("horizontal_carriage_mass_kg", 20.0),
-        tiers=_read_tiers(s.section("tiers", required=True), passes, slave_types, base_dir))
+        start_x_m=_rig_number(s, "start_x_m", x_min + (passes - 1) * spacing + 2 * wheel["radius_m"]),
+        track_y_m=_rig_number(s, "track_y_m", RigParameters.track_y_m),
+        load_ramp_s=_rig_number(s, "load_ramp_s", RigParameters.load_ramp_s),
+        horizontal_carriage_mass_kg=_rig_number(s, "horizontal_carriage_mass_kg",
+                                                RigParameters.horizontal_carriage_mass_kg),
+        tiers=_read_tiers(s.section("tiers", required=True), passes, base_dir))
     values.update(_read_vertical_load(s, wheel["mass_kg"], gravity))
     s.done()
     return values
@@ -178,10 +188,10 @@ def _read_vertical_load(s: _Section, wheel_mass_kg: float, gravity: float) -> di
         raise ConfigError(s.key_path("vertical_load_N"), "missing: give vertical_load_N (the weight on the wheel), "
                                                          "slider_mass_kg, or both")
     if has_mass:
-        slider = s.number("slider_mass_kg")
-        load = s.number("vertical_load_N") if has_load else (slider + wheel_mass_kg) * gravity
+        slider = _rig_number(s, "slider_mass_kg")
+        load = _rig_number(s, "vertical_load_N") if has_load else (slider + wheel_mass_kg) * gravity
         return {"slider_mass_kg": slider, "vertical_load_N": load}
-    load = s.number("vertical_load_N")
+    load = _rig_number(s, "vertical_load_N")
     slider = load / gravity - wheel_mass_kg
     if slider <= 0:
         raise ConfigError(s.key_path("vertical_load_N"), f"{load:g} N is no more than the wheel's own weight "
@@ -201,7 +211,7 @@ def _read_setpoints(s: _Section, mode: str) -> tuple[float, ...]:
     values = []
     for i, value in enumerate(raw):
         path = f"{s.key_path(key)}[{i}]"
-        number = check_number(value, path, key)
+        number = check_number(value, path, NON_NEGATIVE if mode == "slip" else SIGNED)
         if mode == "slip" and not 0.0 <= number < 1.0:
             raise ConfigError(path, f"a slip must lie in [0, 1), got {number:g}")
         if number in values:
@@ -214,13 +224,13 @@ def _read_window(s: _Section, travel_key: str, time_key: str) -> tuple[str, floa
     if s.has(travel_key) and s.has(time_key):
         raise ConfigError(s.key_path(time_key), f"give either {travel_key} or {time_key}, not both")
     if s.has(time_key):
-        return "time", s.number(time_key)
+        return "time", s.number(time_key, POSITIVE)
     if not s.has(travel_key):
         raise ConfigError(s.key_path(travel_key), f"missing: give {travel_key} (carriage travel) or {time_key}")
-    return "travel", s.number(travel_key)
+    return "travel", s.number(travel_key, POSITIVE)
 
 
-def _read_tiers(s: _Section, passes: int, slave_types, base_dir) -> dict:
+def _read_tiers(s: _Section, passes: int, base_dir) -> dict:
     if not s.data:
         raise ConfigError(s.path, "expected at least one tier (name: contact mapping)")
     tiers = {}
@@ -232,10 +242,10 @@ def _read_tiers(s: _Section, passes: int, slave_types, base_dir) -> dict:
         if isinstance(entry, list):
             if len(entry) != passes:
                 raise ConfigError(path, f"a list of one contact per pass: expected {passes}, got {len(entry)}")
-            tiers[name] = tuple(_read_contact(_Section(c, f"{path}[{k}]"), slave_types, base_dir)
+            tiers[name] = tuple(_read_contact(_Section(c, f"{path}[{k}]"), base_dir)
                                 for k, c in enumerate(entry))
         else:
-            contact = _read_contact(_Section(entry, path), slave_types, base_dir)
+            contact = _read_contact(_Section(entry, path), base_dir)
             tiers[name] = (contact,) * passes
     s.done()
     return tiers
@@ -313,9 +323,7 @@ def check_rig_on_terrain(rig: RigSpec, terrain, points=None) -> None:
 
 
 # -- running ----------------------------------------------------------------------------------------------
-def rig_parameters(rig: RigSpec, point: RigPoint):
-    from master.rig import RigParameters
-
+def rig_parameters(rig: RigSpec, point: RigPoint) -> RigParameters:
     w = rig.wheel
     return RigParameters(
         radius_m=w["radius_m"], width_m=w["width_m"], wheel_mass_kg=w["mass_kg"], grouser_count=w["grouser_count"],
@@ -330,10 +338,6 @@ def rig_parameters(rig: RigSpec, point: RigPoint):
 
 def assemble_rig_point(rig: RigSpec, point: RigPoint):
     """Fresh terrain, the rig master and one slave per pass, as cosim_app.scenario.RunParts."""
-    from contact_slaves import make_slave
-    from master import SolverParameters
-    from master.rig import build_rig
-
     from .rig_report import RigAverages
     from .scenario import RunParts, build_terrain
     from cosim.slave import SlaveProxy
@@ -343,7 +347,7 @@ def assemble_rig_point(rig: RigSpec, point: RigPoint):
     terrain = build_terrain(rig.terrain)
     check_rig_on_terrain(rig, terrain, [point])
     solver = SolverParameters(sim.master_substeps, sim.integrator, sim.spectral_radius, sim.newton_relative_tolerance)
-    master = build_rig(rig_parameters(rig, point), solver, terrain.surface_at)
+    master = master_builder("rig")(rig_parameters(rig, point), solver, terrain.surface_at)
     contacts: tuple[ContactSpec, ...] = rig.tiers[point.tier]
     slaves = [SlaveProxy(wid, make_slave(c), c.type) for wid, c in zip(master.wheel_ids, contacts)]
     averages = RigAverages(rig, point, terrain, slaves)

@@ -1,7 +1,7 @@
 """Composition root: a checked Scenario -> terrain, Exudyn master, slaves, observers -> a run on disk.
 
-This is the one place in ``cosim`` that knows the concrete master and slave packages; the core
-(contract, slave, terrain, orchestrator) does not import them.
+The application finds the concrete masters and slaves through cosim_app.registry; the core (cosim: contract,
+slave, terrain, orchestrator) imports neither them nor the application.
 """
 from __future__ import annotations
 
@@ -25,6 +25,8 @@ from cosim.recorder import CsvRecorder, ProgressBar
 from .run_folder import RUN_OUTPUTS, move_earlier_results
 from cosim.slave import SlaveProxy
 from cosim.terrain import HeightField, HeightMapError, flat_terrain, load_height_map, ramp_terrain
+from master import DriveParameters, RoverParameters, SolverParameters, WheelParameters
+from .registry import make_slave, master_builder
 from .terrain_output import TerrainSnapshots
 
 
@@ -49,15 +51,13 @@ def wheels_in_canonical_order(scenario: Scenario):
 
 
 def build_master(scenario: Scenario, terrain: HeightField):
-    from master import DriveParameters, RoverParameters, SolverParameters, WheelParameters, build_rover
-
     wheels = tuple(WheelParameters(w.wheel_id, w.mount_position_m, drive=DriveParameters(**w.drive), **w.geometry)
                    for w in wheels_in_canonical_order(scenario))
     rover = RoverParameters(wheels=wheels, gravity_m_per_s2=scenario.gravity_m_per_s2, **scenario.rover)
     sim = scenario.simulation
     solver = SolverParameters(sim.master_substeps, sim.integrator, sim.spectral_radius, sim.newton_relative_tolerance)
     check_start_on_terrain(scenario, terrain)
-    return build_rover(rover, solver, terrain.surface_at)
+    return master_builder("rover")(rover, solver, terrain.surface_at)
 
 
 def check_start_on_terrain(scenario: Scenario, terrain: HeightField) -> None:
@@ -72,8 +72,6 @@ def check_start_on_terrain(scenario: Scenario, terrain: HeightField) -> None:
 
 
 def build_slaves(scenario: Scenario) -> list[SlaveProxy]:
-    from contact_slaves import make_slave
-
     return [SlaveProxy(w.wheel_id, make_slave(w.contact), w.contact.type) for w in wheels_in_canonical_order(scenario)]
 
 

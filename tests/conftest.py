@@ -8,7 +8,6 @@ import pandas as pd
 import pytest
 import yaml
 
-from contact_slaves import SLAVE_TYPES
 from cosim_app.config import parse_scenario
 from cosim_app.scenario import run_scenario
 
@@ -37,7 +36,7 @@ def flat_rover(contact: dict, end_time_s: float = 2.0, gravity="moon", **rover) 
 
 
 def run(data: dict, out: Path, observers=()) -> tuple[pd.DataFrame, dict]:
-    scenario = parse_scenario(copy.deepcopy(data), SLAVE_TYPES, EXAMPLES)
+    scenario = parse_scenario(copy.deepcopy(data), EXAMPLES)
     summary = run_scenario(scenario, out, progress=False, extra_observers=observers)
     return pd.read_csv(out / "timeseries.csv"), summary
 

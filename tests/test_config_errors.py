@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import yaml
 
-import contact_slaves
 from cosim_app.config import GRAVITY_PRESETS_M_PER_S2, parse_scenario, soil_presets
+from cosim_app.registry import SLAVES
 from cosim.errors import ConfigError
 
 ROOT = Path(__file__).parents[1]
@@ -38,7 +38,7 @@ def cases(rows):
 
 
 def parse(data):
-    return parse_scenario(data, contact_slaves.SLAVE_TYPES, ROOT / "examples", "test")
+    return parse_scenario(data, ROOT / "examples", "test")
 
 
 def expect_error(data, path: str, *fragments: str) -> str:
@@ -214,7 +214,7 @@ def test_nonpositive_parameter(data, mutate, path, fragments):
 def test_unknown_contact_type_lists_known_types(data):
     data["rover"]["wheels"][0]["contact"] = {"type": "elastic"}
     message = expect_error(data, "rover.wheels[0].contact.type", "'elastic'")
-    for known in contact_slaves.SLAVE_TYPES:
+    for known in SLAVES:
         assert known in message.split("expected one of", 1)[1], message
 
 
@@ -280,7 +280,7 @@ def test_height_map_with_nan_is_a_config_error_naming_terrain_file(data, tmp_pat
     heights = np.zeros((201, 21))
     heights[7, 3] = np.nan
     path = _height_map_scenario(data, tmp_path, heights)
-    scenario = parse_scenario(yaml.safe_load(path.read_text()), contact_slaves.SLAVE_TYPES, tmp_path)
+    scenario = parse_scenario(yaml.safe_load(path.read_text()), tmp_path)
     with pytest.raises(ConfigError) as info:
         build_terrain(scenario.terrain)
     assert info.value.path == "terrain.file"

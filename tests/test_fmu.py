@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 import yaml
 
-from contact_slaves import SLAVE_TYPES
 from cosim_app.config import parse_scenario
 from cosim.errors import ConfigError, SimulationError
 from cosim_app.fmu_build import CompilerNotFound, build_all, find_compiler
@@ -71,7 +70,7 @@ def test_penalty_fmu_reproduces_the_native_slave(fmus, tmp_path):
 
 
 def parse(data):
-    return parse_scenario(data, SLAVE_TYPES, EXAMPLES / "fmu")
+    return parse_scenario(data, EXAMPLES / "fmu")
 
 
 def expect_config_error(data, path_fragment, *fragments):
@@ -227,7 +226,7 @@ def test_exported_fmu_runs_in_fmpy_alone_and_matches_the_native_slave(tier, tmp_
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
-    from contact_slaves import SLAVE_TYPES as TYPES
+    from cosim_app.registry import slave_class
     from cosim.contract import WheelSpec, WheelState
     from cosim_app.fmu_export import export_fmu
     from cosim.terrain import ramp_terrain
@@ -245,7 +244,8 @@ def test_exported_fmu_runs_in_fmpy_alone_and_matches_the_native_slave(tier, tmp_
     angle = math.radians(20.0)
     terrain = ramp_terrain((0.0, 3.0), (-0.2, 0.2), 0.01, 1.0, 20.0)
     spec = WheelSpec("native", 0.125, 0.125, 2.0, 12, 0.01, 25.0, 1.62)
-    slave_cls, params_cls = TYPES[tier]
+    slave_cls = slave_class(tier, "tier")
+    params_cls = slave_cls.Parameters
     native = slave_cls(params_cls())
     native.setup(spec, terrain)
     native.start(0.0)

@@ -15,7 +15,6 @@ import pandas as pd
 import pytest
 import yaml
 
-from contact_slaves import SLAVE_TYPES
 from cosim_app.cli import main
 from cosim_app.config import parse_scenario, soil_presets
 from cosim.contract import StepResult, WheelState, Wrench
@@ -52,7 +51,7 @@ def rig() -> dict:
 
 
 def _parse(data):
-    return parse_scenario(data, SLAVE_TYPES, ROOT / "examples")
+    return parse_scenario(data, ROOT / "examples")
 
 
 def _config_error(data) -> ConfigError:

@@ -110,7 +110,6 @@ class _CompareWithNodeOutputs:
 
 def test_wheel_states_from_coordinates_match_exudyn_outputs():
     """master.rover and master.planar read poses from the system coordinates; check against Exudyn's node outputs."""
-    from contact_slaves import SLAVE_TYPES
     from cosim_app.config import parse_scenario
     from cosim.orchestrator import FixedStepOrchestrator
     from cosim_app.scenario import build_master, build_slaves, build_terrain
@@ -119,7 +118,7 @@ def test_wheel_states_from_coordinates_match_exudyn_outputs():
         data = example()
         data["simulation"]["end_time_s"] = 3.0
         data["rover"]["planar"] = planar
-        scenario = parse_scenario(data, SLAVE_TYPES, EXAMPLES)
+        scenario = parse_scenario(data, EXAMPLES)
         terrain = build_terrain(scenario.terrain)
         master = build_master(scenario, terrain)
         compare = _CompareWithNodeOutputs(3000, planar)
@@ -135,7 +134,6 @@ def test_gravity_presets_set_the_wheel_loads(run_in, preset, g):
 
 
 def test_every_example_validates():
-    from contact_slaves import SLAVE_TYPES
     from cosim_app.config import load_scenario
 
     build_example_fmus()  # the FMU examples use fmus/build, as after `cosim build-fmus`
@@ -151,12 +149,12 @@ def test_every_example_validates():
         if path.parent.name == "experiment":  # experiment files: every setup must be a valid scenario
             experiment = load_experiment(path)
             for setup in experiment.setups:
-                parse_scenario(setup_scenario(experiment, setup), SLAVE_TYPES, experiment.base_dir)
+                parse_scenario(setup_scenario(experiment, setup), experiment.base_dir)
         elif path.parent.name == "rig":  # rig files: every run must also stay on the terrain
             rig = load_rig(path)
             check_rig_on_terrain(rig, build_terrain(rig.terrain))
         else:
-            load_scenario(path, SLAVE_TYPES)
+            load_scenario(path)
 
 
 def test_default_scenario_start_runs(run_in):
