@@ -178,53 +178,120 @@ def lateral_force(load, contact_length, width, v_lateral, speed, cohesion, phi_r
     return -math.copysign(tau_max * (1.0 - math.exp(-abs(side_displacement) / K)), side_displacement)
 
 
-# Layout of the packed parameter vector handed to the compiled step (set up once per wheel).
-_PARAMS = ("radius_m", "width_m", "k_c", "k_phi", "n", "cohesion_Pa", "phi_rad", "K_m", "a0", "a1", "rebound",
-           "damping_N_s_per_m", "eps_m_per_s", "grouser_count", "grouser_height_m", "unit_weight_N_per_m3",
-           "b_is_patch")
+# Layout of the packed parameter vector handed to the compiled step (set up once per wheel); the kernels
+# read it through the P_* indices, each looked up by its name here so that the two cannot drift apart.
+PACKED_PARAMETERS = ("radius_m", "width_m", "k_c", "k_phi", "n", "cohesion_Pa", "phi_rad", "K_m", "a0", "a1",
+                     "rebound", "damping_N_s_per_m", "eps_m_per_s", "grouser_count", "grouser_height_m",
+                     "unit_weight_N_per_m3", "b_is_patch")
+P_RADIUS = PACKED_PARAMETERS.index("radius_m")
+P_WIDTH = PACKED_PARAMETERS.index("width_m")
+P_K_C = PACKED_PARAMETERS.index("k_c")
+P_K_PHI = PACKED_PARAMETERS.index("k_phi")
+P_N = PACKED_PARAMETERS.index("n")
+P_COHESION = PACKED_PARAMETERS.index("cohesion_Pa")
+P_PHI = PACKED_PARAMETERS.index("phi_rad")
+P_K = PACKED_PARAMETERS.index("K_m")
+P_A0 = PACKED_PARAMETERS.index("a0")
+P_A1 = PACKED_PARAMETERS.index("a1")
+P_REBOUND = PACKED_PARAMETERS.index("rebound")
+P_DAMPING = PACKED_PARAMETERS.index("damping_N_s_per_m")
+P_EPS = PACKED_PARAMETERS.index("eps_m_per_s")
+P_GROUSER_COUNT = PACKED_PARAMETERS.index("grouser_count")
+P_GROUSER_HEIGHT = PACKED_PARAMETERS.index("grouser_height_m")
+P_UNIT_WEIGHT = PACKED_PARAMETERS.index("unit_weight_N_per_m3")
+P_B_IS_PATCH = PACKED_PARAMETERS.index("b_is_patch")
+BEKKER_DIAGNOSTICS = 7  # the length of BekkerSlave.info.diagnostics
+
+
+@njit
+def rolling_state(spin, v_forward, p):
+    """Slip, rolling speed, shear mobilisation in [0, 1] and regularised travel sign in [-1, 1].
+
+    Below the slip speed eps the shear and the compaction resistance are ramped in (a regularised
+    Coulomb law, see BekkerParameters.slip_speed_eps_m_per_s).
+    """
+    radius, eps = p[P_RADIUS], p[P_EPS]
+    slip = slip_ratio(spin, radius, v_forward, eps)
+    speed = max(abs(spin * radius), abs(v_forward))
+    mobilization = min(1.0, speed / eps)
+    travel = max(-1.0, min(1.0, v_forward / eps))
+    return slip, speed, mobilization, travel
+
+
+@njit
+def arc_forces(sinkage, slip, mobilization, travel, p):
+    """Wong-Reece arc integral with the packed parameters: (pull, load, resisting torque, theta1, theta2)."""
+    return wheel_arc_forces(sinkage, slip, p[P_RADIUS], p[P_WIDTH], p[P_K_C], p[P_K_PHI], p[P_N], p[P_COHESION],
+                            p[P_PHI], p[P_K], p[P_A0], p[P_A1], p[P_REBOUND], mobilization, travel,
+                            p[P_B_IS_PATCH] > 0.5)
+
+
+@njit
+def grouser_spin_angle(rotation, e_x, e_z):
+    """Angle of grouser 0 (along the body x axis) from straight down, positive towards the front."""
+    body_x = rotation[:, 0]
+    return math.atan2(body_x[0] * e_x[0] + body_x[1] * e_x[1] + body_x[2] * e_x[2],
+                      -(body_x[0] * e_z[0] + body_x[1] * e_z[1] + body_x[2] * e_z[2]))
+
+
+@njit
+def grouser_forces(sinkage, rotation, e_x, e_z, slip, theta1, theta2, mobilization, p):
+    """Grouser thrust and its torque about the axle (grouser_thrust with the packed parameters)."""
+    return grouser_thrust(sinkage, grouser_spin_angle(rotation, e_x, e_z), slip, p[P_RADIUS], p[P_WIDTH],
+                          int(p[P_GROUSER_COUNT]), p[P_GROUSER_HEIGHT], theta1, theta2, p[P_UNIT_WEIGHT],
+                          p[P_COHESION], p[P_PHI], p[P_K], mobilization)
+
+
+@njit
+def damped_normal_load(load, v_normal, p):
+    """The arc's load minus the sinkage-rate damping, never pulling."""
+    return max(0.0, load - p[P_DAMPING] * v_normal)
+
+
+@njit
+def side_force(load, theta1, theta2, v_lateral, speed, p):
+    """Contact length along the arc and the Janosi-Hanamoto side force on it."""
+    radius, width = p[P_RADIUS], p[P_WIDTH]
+    contact_length = radius * (math.sin(theta1) - math.sin(theta2))
+    return contact_length, lateral_force(load, contact_length, width, v_lateral, speed, p[P_COHESION], p[P_PHI],
+                                         p[P_K], p[P_EPS])
+
+
+@njit
+def bekker_diagnostics(sinkage, slip, load, contact_area, pull, thrust, theta1):
+    """The diagnostics in the order of BekkerSlave.info.diagnostics."""
+    diagnostics = np.empty(BEKKER_DIAGNOSTICS)
+    diagnostics[0] = sinkage
+    diagnostics[1] = slip
+    diagnostics[2] = load
+    diagnostics[3] = contact_area
+    diagnostics[4] = pull + thrust
+    diagnostics[5] = thrust
+    diagnostics[6] = theta1
+    return diagnostics
 
 
 @njit
 def bekker_wheel_step(centre, rotation, velocity, omega, plane, p):
     """One single-point Bekker evaluation: wheel state + contact plane -> (force, torque, diagnostics).
 
-    ``p`` is packed as in _PARAMS. Diagnostics: sinkage, slip, load, contact area, drawbar pull,
-    grouser thrust, entry angle (the order of BekkerSlave.info.diagnostics).
+    ``plane`` is ContactPlane.values, ``p`` packed as PACKED_PARAMETERS. Diagnostics: sinkage, slip, load,
+    contact area, drawbar pull, grouser thrust, entry angle (the order of BekkerSlave.info.diagnostics).
     """
-    radius, width = p[0], p[1]
+    radius = p[P_RADIUS]
     axle = np.ascontiguousarray(rotation[:, 1])
-    sinkage, points, e_x, e_z, _, v_forward, v_normal, v_lateral, spin = contact_kinematics(
+    sinkage, _, e_x, e_z, _, v_forward, v_normal, v_lateral, spin = contact_kinematics(
         centre, axle, velocity, omega, radius, plane)
-    diagnostics = np.zeros(7)
     if sinkage <= 0.0:
-        return np.zeros(3), np.zeros(3), diagnostics
-    eps = p[12]
-    slip = slip_ratio(spin, radius, v_forward, eps)
-    speed = max(abs(spin * radius), abs(v_forward))
-    mobilization = min(1.0, speed / eps)
-    travel = max(-1.0, min(1.0, v_forward / eps))
-    pull, load, resist, theta1, theta2 = wheel_arc_forces(sinkage, slip, radius, width, p[2], p[3], p[4], p[5], p[6],
-                                                          p[7], p[8], p[9], p[10], mobilization, travel,
-                                                          p[16] > 0.5)
-    # grouser 0 sits along the body x axis; its angle from straight down, positive towards the front
-    body_x = rotation[:, 0]
-    spin_angle = math.atan2(body_x[0] * e_x[0] + body_x[1] * e_x[1] + body_x[2] * e_x[2],
-                            -(body_x[0] * e_z[0] + body_x[1] * e_z[1] + body_x[2] * e_z[2]))
-    thrust, grouser_torque = grouser_thrust(sinkage, spin_angle, slip, radius, width, int(p[13]), p[14], theta1,
-                                            theta2, p[15], p[5], p[6], p[7], mobilization)
-    load = max(0.0, load - p[11] * v_normal)
-    contact_length = radius * (math.sin(theta1) - math.sin(theta2))
-    lateral = lateral_force(load, contact_length, width, v_lateral, speed, p[5], p[6], p[7], eps)
+        return np.zeros(3), np.zeros(3), np.zeros(BEKKER_DIAGNOSTICS)
+    slip, speed, mobilization, travel = rolling_state(spin, v_forward, p)
+    pull, load, resist, theta1, theta2 = arc_forces(sinkage, slip, mobilization, travel, p)
+    thrust, grouser_torque = grouser_forces(sinkage, rotation, e_x, e_z, slip, theta1, theta2, mobilization, p)
+    load = damped_normal_load(load, v_normal, p)
+    contact_length, lateral = side_force(load, theta1, theta2, v_lateral, speed, p)
     force, torque = local_to_world_wrench(e_x, e_z, axle, pull + thrust, load, lateral, -(resist + grouser_torque),
                                           radius - 0.5 * sinkage)
-    diagnostics[0] = sinkage
-    diagnostics[1] = slip
-    diagnostics[2] = load
-    diagnostics[3] = contact_length * width
-    diagnostics[4] = pull + thrust
-    diagnostics[5] = thrust
-    diagnostics[6] = theta1
-    return force, torque, diagnostics
+    return force, torque, bekker_diagnostics(sinkage, slip, load, contact_length * p[P_WIDTH], pull, thrust, theta1)
 
 
 class BekkerSlave(ContactSlave):
@@ -257,7 +324,7 @@ class BekkerSlave(ContactSlave):
                       grouser_height_m=wheel.grouser_height_m,
                       unit_weight_N_per_m3=soil.density_kg_per_m3 * wheel.gravity_m_per_s2,
                       b_is_patch=1.0 if p.characteristic_width == "patch" else 0.0)
-        self.packed = np.array([values[name] for name in _PARAMS], dtype=float)
+        self.packed = np.array([values[name] for name in PACKED_PARAMETERS], dtype=float)
 
     def do_step(self, step):
         state = step.state

@@ -5,8 +5,13 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from contact_slaves.bekker import (closed_form_static_sinkage, grouser_thrust, normal_load_pressure_only,
+from contact_slaves import bekker
+from contact_slaves.bekker import (PACKED_PARAMETERS, BekkerParameters, BekkerSlave, bekker_wheel_step,
+                                   closed_form_static_sinkage, grouser_thrust, normal_load_pressure_only,
                                    wheel_arc_forces)
+from cosim.contract import CONTACT_PLANE, ContactPlane, SlaveInfo, StepResult, WheelSpec, WheelState, Wrench
+from cosim.slave import ContactSlave, SlaveProxy
+from cosim.terrain import flat_terrain, ramp_terrain
 from cosim_app.config import soil_presets
 
 from conftest import flat_rover
@@ -109,19 +114,108 @@ def test_rover_settles_at_the_closed_form_sinkage(run_in, soil_id, gravity):
     assert abs(last["chassis.vz_m_per_s"]) < 1e-4
 
 
+class PlaneRecorder(ContactSlave):
+    """A plane tier that keeps the planes its proxy serves and returns no wrench."""
+
+    info = SlaveInfo(terrain=CONTACT_PLANE)
+
+    def __init__(self):
+        self.planes = []
+
+    def do_step(self, step):
+        self.planes.append(ContactPlane(step.plane.values.copy()))
+        return StepResult(Wrench())
+
+
+def stepped(slave, terrain, centre, velocity=(0.0, 0.0, 0.0), omega=(0.0, 0.0, 0.0)):
+    """One proxy step of ``slave`` for an upright wheel (axle along y) at ``centre``."""
+    proxy = SlaveProxy("w", slave)
+    proxy.setup(WheelSpec("w", R, B, 2.0, 0, 0.0, 25.0, 1.62), terrain)
+    proxy.start(0.0)
+    state = WheelState("w", 0.0, np.array(centre, float), np.eye(3), np.array(velocity, float), np.array(omega, float))
+    return proxy.do_step(0.0, 1e-3, state)
+
+
+RAMP_START_M, RAMP_DEG = 1.0, 20.0
+
+
+def on_ramp(x_c, depth):
+    """Centre of an upright wheel whose rim is ``depth`` below the 20 deg ramp, measured along its normal."""
+    a = math.radians(RAMP_DEG)
+    return (x_c, 0.0, (x_c - RAMP_START_M) * math.tan(a) + (R - depth) / math.cos(a))
+
+
+@pytest.mark.parametrize("depth", [0.02, -0.01])  # in contact, and 1 cm above the ramp
+def test_proxy_serves_the_ramp_plane(depth):
+    """The plane served on a ramp is the ramp: normal (-sin a, 0, cos a), height tan(a) (x - x0)."""
+    terrain = ramp_terrain((0.0, 4.0), (-0.2, 0.2), 0.01, RAMP_START_M, RAMP_DEG)
+    a = math.radians(RAMP_DEG)
+    recorder = PlaneRecorder()
+    centre = on_ramp(2.0, depth)
+    stepped(recorder, terrain, centre)
+    (plane,) = recorder.planes
+    np.testing.assert_allclose(plane.normal, [-math.sin(a), 0.0, math.cos(a)], atol=1e-12)
+    assert plane.point_m[2] == pytest.approx(math.tan(a) * (plane.point_m[0] - RAMP_START_M), abs=1e-12)
+    assert plane.surface_height_m == pytest.approx(math.tan(a) * (centre[0] - RAMP_START_M), abs=1e-12)
+    assert (plane.rim_points > 0) == (depth > 0)
+
+
 def test_single_point_contact_follows_a_slope():
     """On a 20 deg ramp the contact normal tilts by 20 deg and the sinkage is measured along it."""
-    from contact_slaves.geometry import wheel_contact
-    from cosim.terrain import ramp_terrain
+    terrain = ramp_terrain((0.0, 4.0), (-0.2, 0.2), 0.01, RAMP_START_M, RAMP_DEG)
+    a = math.radians(RAMP_DEG)
+    result = stepped(BekkerSlave(BekkerParameters(grousers=False)), terrain, on_ramp(2.0, 0.02))
+    diagnostics = dict(zip(BekkerSlave.info.diagnostic_names, result.diagnostics))
+    assert diagnostics["sinkage_m"] == pytest.approx(0.02, rel=1e-9)
+    # a wheel at rest: no shear, so the soil pushes along the ramp's normal only
+    force = result.wrench.force_N
+    np.testing.assert_allclose(force / np.linalg.norm(force), [-math.sin(a), 0.0, math.cos(a)], atol=1e-12)
+    assert np.linalg.norm(force) == pytest.approx(diagnostics["wheel_load_N"], rel=1e-12)
 
-    terrain = ramp_terrain((0.0, 4.0), (-0.2, 0.2), 0.01, 1.0, 20.0)
-    a = math.radians(20.0)
-    x_c = 2.0
-    depth = 0.02
-    # centre placed so that the rim is `depth` below the plane, measured along the plane normal
-    h_c = (x_c - 1.0) * math.tan(a) + (R - depth) / math.cos(a)
-    sinkage, nx, ny, nz, px, py, pz, points = wheel_contact(x_c, 0.0, h_c, 0.0, 1.0, 0.0, R, B, terrain.heights,
-                                                            terrain.x_min_m, terrain.y_min_m, terrain.spacing_m)
-    assert points > 0
-    assert sinkage == pytest.approx(depth, rel=1e-9)
-    np.testing.assert_allclose([nx, ny, nz], [-math.sin(a), 0.0, math.cos(a)], atol=1e-12)
+
+def test_packed_parameters_sit_at_their_named_indices():
+    """Every P_* index names its own entry of PACKED_PARAMETERS, and setup packs each value there."""
+    names = [name for name in dir(bekker) if name.startswith("P_")]
+    assert sorted(getattr(bekker, name) for name in names) == list(range(len(PACKED_PARAMETERS)))
+    soil = SOILS["lunar_nominal_bekker"]
+    slave = BekkerSlave(BekkerParameters(slip_speed_eps_m_per_s=0.03, normal_damping_N_s_per_m=150.0), soil)
+    slave.setup(WheelSpec("w", 0.2, 0.15, 3.0, 10, 0.012, 30.0, 1.62), soil)
+    packed = slave.packed
+    assert (packed[bekker.P_RADIUS], packed[bekker.P_WIDTH]) == (0.2, 0.15)
+    assert (packed[bekker.P_K_C], packed[bekker.P_K_PHI], packed[bekker.P_N]) == (
+        soil.k_c_N_per_m_n1, soil.k_phi_N_per_m_n2, soil.n)
+    assert (packed[bekker.P_EPS], packed[bekker.P_DAMPING]) == (0.03, 150.0)
+    assert (packed[bekker.P_GROUSER_COUNT], packed[bekker.P_GROUSER_HEIGHT]) == (10, 0.012)
+    assert packed[bekker.P_UNIT_WEIGHT] == soil.density_kg_per_m3 * 1.62
+    assert packed[bekker.P_PHI] == soil.friction_angle_rad and packed[bekker.P_B_IS_PATCH] == 1.0
+
+
+def test_wheel_step_assembles_the_arc_forces():
+    """On flat soil, driving straight without grousers: force (pull, 0, load), torque -T about the axle,
+    as the arc integral gives them at the wheel's sinkage and slip."""
+    soil = SOILS["paper_table1"]
+    slave = BekkerSlave(BekkerParameters(grousers=False))
+    z0, spin, slip = 0.02, 2.0, 0.25
+    v = spin * R * (1.0 - slip)
+    result = stepped(slave, flat_terrain((0.0, 4.0), (-0.2, 0.2), 0.01, soil=soil), (2.0, 0.0, R - z0),
+                     (v, 0.0, 0.0), (0.0, spin, 0.0))
+    pull, load, torque, theta1, _ = wheel_arc_forces(
+        z0, slip, R, B, soil.k_c_N_per_m_n1, soil.k_phi_N_per_m_n2, soil.n, soil.cohesion_Pa, soil.friction_angle_rad,
+        soil.shear_modulus_K_m, 0.0, 0.0, 0.0, 1.0, 1.0, True)
+    np.testing.assert_allclose(result.wrench.force_N, [pull, 0.0, load], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(result.wrench.torque_Nm, [0.0, -torque, 0.0], rtol=1e-9, atol=1e-9)
+    diagnostics = dict(zip(BekkerSlave.info.diagnostic_names, result.diagnostics))
+    assert diagnostics["slip"] == pytest.approx(slip, rel=1e-12)
+    assert diagnostics["entry_angle_rad"] == pytest.approx(math.acos(1 - z0 / R), rel=1e-9)
+    assert diagnostics["drawbar_pull_N"] == pytest.approx(pull, rel=1e-9)
+    assert diagnostics["grouser_thrust_N"] == 0.0
+
+
+def test_wheel_above_the_plane_gets_nothing():
+    slave = BekkerSlave()
+    slave.setup(WheelSpec("w", R, B, 2.0, 12, 0.01, 25.0, 1.62), SOILS["paper_table1"])
+    plane = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0])  # z = 0, nothing in contact
+    force, torque, diagnostics = bekker_wheel_step(np.array([0.0, 0.0, R + 0.01]), np.eye(3), np.array([0.1, 0, 0]),
+                                                   np.array([0.0, 1.0, 0.0]), plane, slave.packed)
+    assert not force.any() and not torque.any()
+    assert diagnostics.shape == (len(BekkerSlave.info.diagnostics),) and not diagnostics.any()
