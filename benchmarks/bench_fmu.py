@@ -26,7 +26,6 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from contact_slaves import SLAVE_TYPES  # noqa: E402
 from cosim_app.config import parse_scenario  # noqa: E402
 from cosim.contract import WheelSpec, WheelState  # noqa: E402
 from cosim.fmu import FmuSlave  # noqa: E402
@@ -89,7 +88,7 @@ def main(argv=None) -> int:
         for label, (example, fmu_name, native_type) in cases.items():
             data = yaml.safe_load((ROOT / "examples" / "fmu" / example).read_text().replace("2.0e5", "2.0e+5"))
             data["rover"]["wheel_defaults"]["contact"]["path"] = str(fmus[fmu_name])
-            scenario = parse_scenario(copy.deepcopy(data), SLAVE_TYPES, ROOT / "examples" / "fmu")
+            scenario = parse_scenario(copy.deepcopy(data), ROOT / "examples" / "fmu")
             config = scenario.wheels[0].contact.params
             pairs = [adapter_and_fmu_us(config) for _ in range(args.repeats)]
             adapter = statistics.median(p[0] for p in pairs)
@@ -102,7 +101,7 @@ def main(argv=None) -> int:
             ratios = {"fmu": [], "native": []}
             for i in range(args.repeats):
                 for kind, d in (("fmu", data), ("native", native)):
-                    s = parse_scenario(copy.deepcopy(d), SLAVE_TYPES, ROOT / "examples" / "fmu")
+                    s = parse_scenario(copy.deepcopy(d), ROOT / "examples" / "fmu")
                     ratios[kind].append(run_scenario(s, Path(tmp) / f"{kind}{i}", progress=False)["cpu_per_sim"])
             f, n = statistics.median(ratios["fmu"]), statistics.median(ratios["native"])
             print(f"  paper rover, both wheels: cpu/sim FMU {f:.4f}, native {n:.4f}; "

@@ -21,7 +21,6 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from contact_slaves import SLAVE_TYPES  # noqa: E402
 from cosim_app.config import parse_scenario  # noqa: E402
 from cosim_app.scenario import run_scenario  # noqa: E402
 
@@ -36,7 +35,7 @@ def configured(base: dict, contact: dict, sim_time_s: float, held: bool = False)
 
 
 def cpu_per_sim(data: dict, out: Path) -> float:
-    scenario = parse_scenario(data, SLAVE_TYPES, ROOT / "examples")
+    scenario = parse_scenario(data, ROOT / "examples")
     return run_scenario(scenario, out, progress=False)["cpu_per_sim"]  # first step (set-up) excluded
 
 
