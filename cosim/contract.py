@@ -45,6 +45,7 @@ StepResult::
 """
 from __future__ import annotations
 
+import numbers
 import struct
 from dataclasses import dataclass, field
 
@@ -131,15 +132,20 @@ class SlaveInfo:
     def __post_init__(self):
         if self.terrain not in TERRAIN_NEEDS:
             raise ValueError(f"SlaveInfo.terrain {self.terrain!r}; expected one of {TERRAIN_NEEDS}")
-        if self.terrain != TERRAIN_WINDOW and (self.window_layers or self.deforms_terrain):
-            raise ValueError("window layers and terrain deformation need SlaveInfo.terrain = 'window'")
+        for name in ("window_layers", "window_margin_nodes", "deforms_terrain"):
+            if self.terrain != TERRAIN_WINDOW and getattr(self, name):
+                raise ValueError(f"SlaveInfo.{name} needs terrain = 'window', got terrain = {self.terrain!r}")
         if self.terrain == TERRAIN_WINDOW and not self.window_layers:
             raise ValueError("SlaveInfo.terrain = 'window' needs window_layers")
-        if self.window_margin_nodes < 0:
-            raise ValueError(f"window_margin_nodes must be >= 0, got {self.window_margin_nodes}")
-        names = [d.name for d in self.diagnostics]
-        if len(set(names)) != len(names):
-            raise ValueError(f"diagnostics named twice: {names}")
+        if not isinstance(self.window_margin_nodes, numbers.Integral) or self.window_margin_nodes < 0:
+            raise ValueError(f"SlaveInfo.window_margin_nodes must be a whole number >= 0, "
+                             f"got {self.window_margin_nodes!r}")
+        for field_name, kind in (("window_layers", LayerSpec), ("diagnostics", Diagnostic)):
+            wrong = [item for item in getattr(self, field_name) if not isinstance(item, kind)]
+            if wrong:
+                raise ValueError(f"SlaveInfo.{field_name} holds {wrong[0]!r}; expected {kind.__name__} entries")
+        _refuse_twice("window_layers", [spec.name for spec in self.window_layers])
+        _refuse_twice("diagnostics", [d.name for d in self.diagnostics])
 
     @property
     def diagnostic_names(self) -> tuple[str, ...]:
@@ -148,6 +154,12 @@ class SlaveInfo:
     @property
     def layer_names(self) -> tuple[str, ...]:
         return tuple(spec.name for spec in self.window_layers)
+
+
+def _refuse_twice(field_name: str, names: list[str]) -> None:
+    twice = sorted({name for name in names if names.count(name) > 1})
+    if twice:
+        raise ValueError(f"SlaveInfo.{field_name}: {', '.join(map(repr, twice))} named twice")
 
 
 @dataclass(frozen=True)
@@ -271,7 +283,7 @@ class StepInput:
     window: TerrainWindow | None = None
 
     def to_bytes(self) -> bytes:
-        wheel_id = self.state.wheel_id.encode()
+        wheel_id = _text_bytes("wheel id", self.state.wheel_id, _U16_MAX)
         flags = (1 if self.plane is not None else 0) | (2 if self.window is not None else 0)
         parts = [struct.pack("<4sHHdddH", b"RCSI", CONTRACT_VERSION, flags, self.t_s, self.step_s,
                              self.state.time_s, len(wheel_id)), wheel_id, _f8(self.state.to_array(), WHEEL_STATE_SIZE)]
@@ -279,24 +291,28 @@ class StepInput:
             parts.append(_f8(self.plane.values, PLANE_SIZE))
         if self.window is not None:
             w = self.window
+            if not w.layers:
+                raise ValueError("terrain window without layers")
             ni, nj = w.shape
             parts.append(struct.pack("<iiIIdddH", w.i0, w.j0, ni, nj, w.x_min_m, w.y_min_m, w.spacing_m,
-                                     len(w.layers)))
+                                     _count("window layers", len(w.layers))))
             parts += [_layer_bytes(name, array, (ni, nj)) for name, array in w.layers.items()]
         return b"".join(parts)
 
     @classmethod
     def from_bytes(cls, data: bytes) -> "StepInput":
         reader = _Reader(data)
-        flags = reader.header(b"RCSI")
+        flags = reader.header(b"RCSI", known_flags=1 | 2)
         t_s, step_s, time_s, id_length = reader.unpack("<dddH")
-        wheel_id = reader.take(id_length).decode()
+        wheel_id = reader.text("wheel id", id_length)
         state = WheelState.from_array(wheel_id, time_s, reader.floats(WHEEL_STATE_SIZE))
         plane = ContactPlane(reader.floats(PLANE_SIZE)) if flags & 1 else None
         window = None
         if flags & 2:
             i0, j0, ni, nj, x_min, y_min, spacing, count = reader.unpack("<iiIIdddH")
-            layers = dict(reader.layer((ni, nj)) for _ in range(count))
+            if count == 0:
+                raise ValueError("terrain window without layers")
+            layers = reader.layers("window layer", count, (ni, nj))
             window = TerrainWindow(i0, j0, x_min, y_min, spacing, layers)
         reader.end()
         return cls(t_s, step_s, state, plane, window)
@@ -319,7 +335,8 @@ class StepResult:
     def to_bytes(self) -> bytes:
         diagnostics = np.ascontiguousarray(self.diagnostics, dtype="<f8")
         parts = [struct.pack("<4sHH", b"RCSR", CONTRACT_VERSION, 0), _f8(self.wrench.to_array(), WRENCH_SIZE),
-                 struct.pack("<H", diagnostics.size), diagnostics.tobytes(), struct.pack("<H", len(self.terrain_changes))]
+                 struct.pack("<H", _count("diagnostics", diagnostics.size)), diagnostics.tobytes(),
+                 struct.pack("<H", _count("terrain changes", len(self.terrain_changes)))]
         for name, delta in self.terrain_changes.items():
             parts.append(_layer_bytes(name, delta, None))
         return b"".join(parts)
@@ -327,10 +344,10 @@ class StepResult:
     @classmethod
     def from_bytes(cls, data: bytes) -> "StepResult":
         reader = _Reader(data)
-        reader.header(b"RCSR")
+        reader.header(b"RCSR", known_flags=0)
         wrench = Wrench.from_array(reader.floats(WRENCH_SIZE))
         diagnostics = reader.floats(reader.unpack("<H")[0])
-        changes = dict(reader.layer(None) for _ in range(reader.unpack("<H")[0]))
+        changes = reader.layers("terrain change", reader.unpack("<H")[0], None)
         reader.end()
         return cls(wrench, diagnostics, changes)
 
@@ -338,6 +355,21 @@ class StepResult:
 # -- byte layout helpers ------------------------------------------------------------------------------------
 _DTYPE_CODES = {"float64": 0, "float32": 1}
 _CODE_DTYPES = {0: np.dtype("<f8"), 1: np.dtype("<f4")}
+_U8_MAX, _U16_MAX = 0xFF, 0xFFFF
+
+
+def _count(what: str, n: int) -> int:
+    if n > _U16_MAX:
+        raise ValueError(f"{n} {what}; the byte layout holds at most {_U16_MAX}")
+    return n
+
+
+def _text_bytes(what: str, text: str, max_bytes: int) -> bytes:
+    encoded = text.encode()
+    if len(encoded) > max_bytes:
+        raise ValueError(f"{what} {text[:40]!r}... is {len(encoded)} bytes in UTF-8; the byte layout holds at most "
+                         f"{max_bytes}")
+    return encoded
 
 
 def _f8(values, size: int) -> bytes:
@@ -355,7 +387,7 @@ def _layer_bytes(name: str, array: np.ndarray, shape) -> bytes:
     code = _DTYPE_CODES.get(array.dtype.name)
     if code is None:
         raise ValueError(f"layer {name!r}: dtype {array.dtype}; expected one of {tuple(_DTYPE_CODES)}")
-    encoded = name.encode()
+    encoded = _text_bytes("layer name", name, _U8_MAX)
     size = b"" if shape is not None else struct.pack("<II", *array.shape)
     data = np.ascontiguousarray(array, dtype=_CODE_DTYPES[code]).tobytes()
     return struct.pack("<B", len(encoded)) + encoded + struct.pack("<B", code) + size + data
@@ -377,19 +409,36 @@ class _Reader:
     def unpack(self, form: str) -> tuple:
         return struct.unpack(form, self.take(struct.calcsize(form)))
 
-    def header(self, magic: bytes) -> int:
+    def header(self, magic: bytes, known_flags: int) -> int:
         found, version, flags = self.unpack("<4sHH")
         if found != magic:
             raise ValueError(f"not a {magic.decode()} message (starts with {found!r})")
         if version != CONTRACT_VERSION:
             raise ValueError(f"contract version {version}; this side speaks {CONTRACT_VERSION}")
+        if flags & ~known_flags:
+            raise ValueError(f"{magic.decode()} message with unknown flags {flags:#06x} (known: {known_flags:#06x})")
         return flags
+
+    def text(self, what: str, n: int) -> str:
+        try:
+            return self.take(n).decode()
+        except UnicodeDecodeError as exc:
+            raise ValueError(f"{what} is not UTF-8 text: {exc.reason} at byte {exc.start}") from None
 
     def floats(self, n: int) -> np.ndarray:
         return np.frombuffer(self.take(8 * n), dtype="<f8").astype(float)
 
-    def layer(self, shape):
-        name = self.take(self.unpack("<B")[0]).decode()
+    def layers(self, what: str, count: int, shape) -> dict[str, np.ndarray]:
+        layers = {}
+        for _ in range(count):
+            name, values = self.layer(what, shape)
+            if name in layers:
+                raise ValueError(f"{what} {name!r} appears twice")
+            layers[name] = values
+        return layers
+
+    def layer(self, what: str, shape):
+        name = self.text(f"{what} name", self.unpack("<B")[0])
         code = self.unpack("<B")[0]
         if code not in _CODE_DTYPES:
             raise ValueError(f"layer {name!r}: unknown dtype code {code}")

@@ -120,7 +120,7 @@ class SlaveProxy:
         result = self.slave.do_step(StepInput(t_s, step_s, state, plane, window))
         self._check(result, t_s, window)
         if result.terrain_changes:
-            self._stage(result.terrain_changes, window)
+            self._stage(result.terrain_changes, window, t_s)
         return result
 
     # -- terrain served ----------------------------------------------------------------------------------
@@ -141,13 +141,17 @@ class SlaveProxy:
     # -- what comes back ---------------------------------------------------------------------------------
     def _check(self, result: StepResult, t_s: float, window) -> None:
         wrench = result.wrench
+        if wrench.force_N.shape != (3,) or wrench.torque_Nm.shape != (3,):
+            raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} returned a wrench of "
+                                  f"shapes {wrench.force_N.shape} and {wrench.torque_Nm.shape} at t={t_s:.6g} s; "
+                                  f"expected (3,) and (3,)")
         if not math.isfinite(float(wrench.force_N.sum() + wrench.torque_Nm.sum())):  # NaN or inf anywhere
             raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} returned a "
                                   f"non-finite wrench {wrench.to_array().tolist()} at t={t_s:.6g} s")
         diagnostics = result.diagnostics
         if diagnostics.shape != (self._n_diagnostics,):
             raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} returned "
-                                  f"{diagnostics.size} diagnostics at t={t_s:.6g} s; it declares "
+                                  f"diagnostics of shape {diagnostics.shape} at t={t_s:.6g} s; it declares "
                                   f"{self._n_diagnostics}: {', '.join(self.diagnostic_names)}")
         if self._n_diagnostics and not math.isfinite(float(diagnostics.sum())):
             k = int(np.flatnonzero(~np.isfinite(diagnostics))[0])
@@ -157,21 +161,23 @@ class SlaveProxy:
             raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} returned terrain changes "
                                   f"at t={t_s:.6g} s but does not declare deforms_terrain")
 
-    def _stage(self, changes: dict, window: TerrainWindow) -> None:
+    def _stage(self, changes: dict, window: TerrainWindow, t_s: float) -> None:
         shape = window.shape
         for layer, delta in changes.items():
             if layer not in self._changeable:
-                raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} changed terrain layer "
-                                      f"{layer!r}; it may change {', '.join(sorted(self._changeable))}")
+                self._refuse_change(t_s, f"changed terrain layer {layer!r}; it may change "
+                                         f"{', '.join(sorted(self._changeable)) or 'none'}")
             if delta.shape != shape:
-                raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r}: change of layer "
-                                      f"{layer!r} has shape {delta.shape}, its window {shape}")
+                self._refuse_change(t_s, f"returned a change of layer {layer!r} of shape {delta.shape}, "
+                                         f"its window {shape}")
             if not math.isfinite(float(delta.sum())):
-                raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r}: change of layer "
-                                      f"{layer!r} holds NaN or infinite values")
+                self._refuse_change(t_s, f"returned a change of layer {layer!r} holding NaN or infinite values")
         if shape[0] and shape[1]:
             for layer, delta in changes.items():
                 self.terrain.stage_change(self.wheel_id, layer, window.i0, window.j0, delta)
+
+    def _refuse_change(self, t_s: float, what: str) -> None:
+        raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} {what} at t={t_s:.6g} s")
 
     def end(self) -> None:
         if self.phase == _ENDED:
