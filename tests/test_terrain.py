@@ -132,3 +132,68 @@ def test_bad_height_map_says_why_in_plain_words(tmp_path, name, write, fragments
     assert "\n" not in message and "allow_pickle" not in message and "usecols" not in message, message
     for fragment in fragments:
         assert fragment in message, (fragment, message)
+
+
+# -- the contact plane, the footprint window and layer windows (contract v2) ---------------------------------
+def test_contact_plane_on_flat_ground_is_the_ground():
+    from cosim.terrain import contact_plane, plane_sinkage
+
+    h, radius, heights = 0.0625, 0.125, np.full((11, 11), 0.0625)
+    for cz, rim_points in ((h + radius + 1e-9, 0), (h + 0.9 * radius, 15), (h + 0.5 * radius, 3 * 11)):
+        # rim samples at -75 + 150 k / 14 deg, 3 across the width: cos(a) > 0.9 for 5 angles, > 0.5 for 11
+        plane = contact_plane(0.43, 0.57, cz, 0.0, 1.0, 0.0, radius, 0.1, heights, 0.0, 0.0, 0.1)
+        assert plane[2] == h and plane[6] == h and plane[7] == rim_points
+        np.testing.assert_array_equal(plane[3:6], [0.0, 0.0, 1.0])
+        sinkage = plane_sinkage(0.43, 0.57, cz, 0.0, 1.0, 0.0, radius, plane)
+        assert sinkage == pytest.approx(radius - (cz - h), abs=1e-15)
+
+
+def test_contact_plane_on_a_ramp_is_the_ramp():
+    from cosim.terrain import contact_plane, plane_sinkage
+
+    a, radius = math.radians(20.0), 0.125
+    terrain = ramp_terrain((0.0, 4.0), (-0.2, 0.2), 0.01, ramp_start_x_m=1.5, angle_deg=20.0)
+    cx, cz = 2.5, math.tan(a) + radius / math.cos(a) - 0.01  # 0.01 m (vertically) into the ramp
+    plane = contact_plane(cx, 0.05, cz, 0.0, 1.0, 0.0, radius, 0.1, terrain.heights, terrain.x_min_m,
+                          terrain.y_min_m, terrain.spacing_m)
+    np.testing.assert_allclose(plane[3:6], [-math.sin(a), 0.0, math.cos(a)], atol=1e-12)
+    assert plane[2] == pytest.approx((plane[0] - 1.5) * math.tan(a), abs=1e-12)  # the point lies on the ramp
+    assert plane[6] == pytest.approx(math.tan(a), rel=1e-12) and plane[7] > 0
+    assert plane_sinkage(cx, 0.05, cz, 0.0, 1.0, 0.0, radius, plane) == pytest.approx(0.01 * math.cos(a), rel=1e-9)
+
+
+@pytest.mark.parametrize("axle, centre, span", [
+    # half-length L = 0.125 along the heading, half-width W = 0.05 across it, margin 1, grid x_min = y_min = 0,
+    # spacing 0.1, 11 x 11 nodes; span [i0, i1) x [j0, j1) = [floor((c - reach)/d) - 1, ceil((c + reach)/d) + 2)
+    ((0.0, 1.0, 0.0), (0.43, 0.57), (2, 8, 4, 9)),  # heading +x: i floor(3.05)-1, ceil(5.55)+2; j 5.2, 6.2
+    ((0.0, 0.8, 0.6), (0.43, 0.57), (2, 8, 4, 9)),  # tilted axle, same horizontal heading
+    ((-1.0, 0.0, 0.0), (0.43, 0.57), (2, 7, 3, 9)),  # heading +y: i floor(3.8)-1, ceil(4.8)+2; j 4.45, 6.95
+    ((-math.sqrt(0.5), math.sqrt(0.5), 0.0), (0.5, 0.5), (2, 9, 2, 9)),  # 45 deg: reach (L + W)/sqrt 2 = 0.1237
+    ((0.0, 1.0, 0.0), (0.02, 0.98), (0, 4, 8, 11)),  # corner: i floor(-1.05)-1 < 0, ceil(1.45)+2; j 9.3, 10.3+2 > 11
+    ((0.0, 1.0, 0.0), (5.0, 0.5), None),  # beyond the grid: an empty range
+])
+def test_footprint_window_spans_the_footprint_plus_the_margin(axle, centre, span):
+    from cosim.terrain import footprint_window
+
+    i0, i1, j0, j1 = footprint_window(centre[0], centre[1], axle[0], axle[1], 0.125, 0.05, 1, 0.0, 0.0, 0.1, 11, 11)
+    if span is None:
+        assert i1 == i0 and 0 <= j0 <= j1 <= 11
+    else:
+        assert (i0, i1, j0, j1) == span
+
+
+def test_layer_windows_are_read_only_live_views():
+    terrain = flat_terrain((0.0, 1.0), (0.0, 1.0), 0.1, height_m=0.5)
+    terrain.layer("sinkage_m", np.float32)
+    window = terrain.window(2, 5, 3, 7, ("height", "sinkage_m", "initial_height"))
+    assert list(window) == ["height", "sinkage_m", "initial_height"]
+    assert window["height"].shape == (3, 4) and window["sinkage_m"].dtype == np.float32
+    for view in window.values():
+        with pytest.raises(ValueError, match="read-only"):
+            view[0, 0] = 1.0
+    terrain.stage_height_change("w", 3, 4, np.full((1, 1), -0.25))
+    assert window["height"][1, 1] == 0.5  # staged: not yet visible
+    terrain.commit()
+    assert window["height"][1, 1] == 0.25 and window["initial_height"][1, 1] == 0.5  # the undisturbed surface stays
+    terrain.heights[2, 3] = 0.75  # the terrain itself stays writable
+    assert window["height"][0, 0] == 0.75
