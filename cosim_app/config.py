@@ -1,8 +1,10 @@
 """YAML scenarios: reading and checking them, with errors that name the key path.
 
-Every value is checked where it is read (``_Section``): a missing field, a wrong type, a zero or
-negative physical parameter or an unknown key raises :class:`ConfigError` whose message starts with
-the key path, e.g. ``rover.wheels[1].contact.stiffness_N_per_m: must be > 0, got -5``. Only the
+Every value is checked where it is read (``_Section``): a missing field, a wrong type, a value outside the
+bounds its dataclass field declares in its metadata (see SIGNED) or an unknown key raises :class:`ConfigError`
+whose message starts with the key path, e.g. ``rover.wheels[1].contact.stiffness_N_per_m: must be > 0, got -5``.
+Contact types are found through cosim_app.registry; rover, wheel and drive keys and defaults are the fields of
+master's parameter dataclasses. Only the
 safe loader is used (yaml.SafeLoader, refusing duplicate keys). The contract between this module and the physics is plain data: soil,
 terrain and rover parameters, and per wheel a contact type with its parameter values.
 """
@@ -20,7 +22,7 @@ from typing import Any
 import yaml
 
 from cosim.errors import ConfigError
-from cosim.fmu import units_from_name
+from cosim.contract import units_from_name
 from cosim.terrain import SoilParameters
 from master import DriveParameters, RoverParameters, SolverParameters, WheelParameters
 
@@ -144,7 +146,7 @@ def check_bounds(value, path: str, bounds: Mapping) -> None:
 
 
 def _unit_of(path: str) -> str:
-    """" deg" for friction_angle_deg: the unit the key's name ends in, for the message."""
+    """The unit the key's name ends in, for the message (" deg" for friction_angle_deg)."""
     unit = units_from_name(re.sub(r"\[\d+\]$", "", path).rsplit(".", 1)[-1])[0]
     return "" if unit == "1" else f" {unit}"
 
@@ -176,21 +178,31 @@ def read_dataclass(section: _Section, cls, base=None):
     within the bounds of the field's metadata."""
     require_bounds(cls)
     base = base or cls()
-    values = {}
-    for f in dataclasses.fields(cls):
-        if not section.has(f.name):
-            continue
-        default = getattr(base, f.name)
-        if isinstance(default, bool):
-            values[f.name] = section.boolean(f.name)
-        elif isinstance(default, int):
-            values[f.name] = section.integer(f.name, f.metadata)
-        elif isinstance(default, str):
-            values[f.name] = section.string(f.name, choices=f.metadata.get("choices"))
-        else:  # float or None (optional number)
-            values[f.name] = section.number(f.name, f.metadata)
+    fields = dataclasses.fields(cls)
+    values = _read_fields(section, fields, {f.name: getattr(base, f.name) for f in fields})
     section.done()
     return dataclasses.replace(base, **values)
+
+
+def _read_fields(s: _Section, fields, values: dict) -> dict:
+    """``values`` updated with the keys of ``s`` that are among the dataclass ``fields``, typed like the value
+    they replace (a tuple: a list of as many numbers; None: a number) and within the field's bounds."""
+    values = dict(values)
+    for f in fields:
+        if not s.has(f.name):
+            continue
+        default = values[f.name]
+        if isinstance(default, bool):
+            values[f.name] = s.boolean(f.name)
+        elif isinstance(default, int):
+            values[f.name] = s.integer(f.name, f.metadata)
+        elif isinstance(default, str):
+            values[f.name] = s.string(f.name, choices=f.metadata.get("choices"))
+        elif isinstance(default, tuple):
+            values[f.name] = s.vector(f.name, len(default), f.metadata)
+        else:
+            values[f.name] = s.number(f.name, f.metadata)
+    return values
 
 
 # -- soil --------------------------------------------------------------------------------------------
@@ -288,6 +300,11 @@ _DRIVE_FIELDS = dataclasses.fields(DriveParameters)
 _ROVER_FIELDS = tuple(f for f in dataclasses.fields(RoverParameters) if f.name not in ("wheels", "gravity_m_per_s2"))
 
 
+# every number the YAML reads into these declares its bounds: checked once, at import
+for _read_class in (SimulationSettings, SoilParameters, DriveParameters, WheelParameters, RoverParameters):
+    require_bounds(_read_class)
+
+
 def wheel_geometry_defaults() -> dict:
     """radius_m, width_m, mass_kg, grouser_count, grouser_height_m as master.WheelParameters has them."""
     return {f.name: f.default for f in _WHEEL_GEOMETRY_FIELDS}
@@ -365,27 +382,6 @@ def _read_contact(s: _Section, base_dir: Path) -> ContactSpec:
     except TypeError as exc:  # a tier's own parameters, found when a scenario first names the tier
         raise ConfigError(s.key_path("type"), f"{kind!r}: {exc}") from None
     return ContactSpec(kind, slave_cls, read_dataclass(s, params_cls), soil)
-
-
-def _read_fields(s: _Section, fields, values: dict) -> dict:
-    """``values`` updated with the keys of ``s`` that are among the dataclass ``fields``, typed and bounded as
-    the fields declare (a tuple default: a list of as many numbers)."""
-    values = dict(values)
-    for f in fields:
-        if not s.has(f.name):
-            continue
-        default = values[f.name]
-        if isinstance(default, bool):
-            values[f.name] = s.boolean(f.name)
-        elif isinstance(default, int):
-            values[f.name] = s.integer(f.name, f.metadata)
-        elif isinstance(default, str):
-            values[f.name] = s.string(f.name, choices=f.metadata.get("choices"))
-        elif isinstance(default, tuple):
-            values[f.name] = s.vector(f.name, len(default), f.metadata)
-        else:
-            values[f.name] = s.number(f.name, f.metadata)
-    return values
 
 
 def _read_geometry(s: _Section, base: dict) -> dict:
