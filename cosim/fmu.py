@@ -6,9 +6,10 @@ fmpy is the FMI layer; this module maps the contract onto the FMU's variables as
   row-major; ``form: world_to_body`` is Modelica's ``frame_a.R.T``, ``body_to_world`` its transpose),
   ``velocity`` (3, m/s) and ``angular_velocity`` (3, rad/s), each ``frame: world`` or ``wheel``
   (resolved in the wheel body frame, as Modelica's ``frame_a.R.w``); optional extras the orchestrator
-  offers: ``terrain_point`` (3, m) and ``terrain_normal`` (3) of the contact plane under the wheel
-  (the same plane the native single-point tiers use, cosim.terrain.wheel_contact), ``terrain_height``
-  (1, m, below the centre) and ``soil`` (contract soil field -> variable name: an input, set every step,
+  offers: ``terrain_point`` (3, m) and ``terrain_normal`` (3) of the contact plane under the wheel and
+  ``terrain_height`` (1, m, the surface below the centre), read from StepInput.plane: mapping any of them
+  makes the adapter declare SlaveInfo terrain "plane", so the slave proxy serves it the same plane
+  (cosim.terrain.contact_plane) as the native single-point tiers; and ``soil`` (contract soil field -> variable name: an input, set every step,
   or a parameter, set before initialisation; converted to the variable's declared unit, e.g. the friction
   angle to rad).
 * ``outputs`` (read after ``doStep``): ``force`` (3, N) and ``torque`` (3, N m, about the wheel centre),
@@ -16,7 +17,8 @@ fmpy is the FMI layer; this module maps the contract onto the FMU's variables as
   frame_a, what the wheel exerts on the FMU, i.e. minus the force on the wheel).
 * ``diagnostics``: contract diagnostic name -> FMU output (e.g. ``sinkage_m: sinkage``; the unit follows
   from the name's suffix) and ``record``: further FMU outputs recorded as ``fmu.<name>``; Boolean outputs
-  are recorded as 0/1.
+  are recorded as 0/1. StepResult.diagnostics holds them as one float array in that order (the
+  adapter's SlaveInfo.diagnostics: the mapped diagnostics, then the recorded outputs).
 * ``parameters`` and ``start_values``: name -> value, set before initialisation.
 
 Time semantics: inputs are the state at t_n; after ``doStep(t_n, h)`` the outputs are held over
