@@ -341,8 +341,9 @@ class BaselineTree:
         except subprocess.CalledProcessError as exc:
             os.rmdir(self.temporary)
             self.temporary = None
+            lines = (exc.stderr or "").strip().splitlines()
             raise SystemExit(f"bench_revisions: cannot check out --baseline {self.revision!r}: "
-                             f"{(exc.stderr or '').strip().splitlines()[-1:] or exc}") from None
+                             f"{lines[-1] if lines else exc}") from None
         return self.temporary
 
     def __exit__(self, *exc_info) -> None:
@@ -390,12 +391,17 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     cases = selected_cases(args.cases)
     signal.signal(signal.SIGTERM, _terminate)
-    with BaselineTree(args.baseline, args.baseline_dir) as baseline_root:
-        current_root = args.current_dir.resolve()
-        trees = [Tree("baseline", baseline_root, describe(baseline_root)),
-                 Tree("current", current_root, describe(current_root))]
-        measure_all(trees, cases, args)
-        result = report(trees, cases, args)
+    try:
+        with BaselineTree(args.baseline, args.baseline_dir) as baseline_root:
+            current_root = args.current_dir.resolve()
+            trees = [Tree("baseline", baseline_root, describe(baseline_root)),
+                     Tree("current", current_root, describe(current_root))]
+            measure_all(trees, cases, args)
+            result = report(trees, cases, args)
+    except KeyboardInterrupt:
+        print("bench_revisions: interrupted, nothing measured is reported (a temporary worktree was removed)",
+              file=sys.stderr)
+        return 130
     print_table(result)
     if args.json:
         args.json.write_text(json.dumps(result, indent=2))
