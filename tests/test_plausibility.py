@@ -211,12 +211,16 @@ def _state(z, wheel_id="front"):
     return WheelState(wheel_id, 0.0, np.array([1.0, 0.0, z]), np.eye(3), np.zeros(3), np.zeros(3))
 
 
-def _result(force_z=0.0, **diagnostics):
-    return StepResult(Wrench(np.array([0.0, 0.0, force_z]), np.zeros(3)), diagnostics)
+_DIAGNOSTICS = ("sinkage_m", "wheel_load_N")  # what the test slaves report, in this order
+
+
+def _result(force_z=0.0, sinkage_m=0.0, wheel_load_N=0.0):
+    return StepResult(Wrench(np.array([0.0, 0.0, force_z]), np.zeros(3)), np.array([sinkage_m, wheel_load_N]))
 
 
 def _guard(**policies):
-    return PlausibilityGuard(TERRAIN, {"front": 0.125, "rear": 0.125}, policies, initial_warnings=("input: w",))
+    return PlausibilityGuard(TERRAIN, {"front": 0.125, "rear": 0.125}, {"front": _DIAGNOSTICS, "rear": _DIAGNOSTICS},
+                             policies, initial_warnings=("input: w",))
 
 
 def test_a_wheel_centre_below_the_surface_without_contact_stops_naming_wheel_time_and_values():
