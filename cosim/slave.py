@@ -141,11 +141,13 @@ class SlaveProxy:
     # -- what comes back ---------------------------------------------------------------------------------
     def _check(self, result: StepResult, t_s: float, window) -> None:
         wrench = result.wrench
-        if wrench.force_N.shape != (3,) or wrench.torque_Nm.shape != (3,):
+        force, torque = wrench.force_N, wrench.torque_Nm
+        if force.shape != (3,) or torque.shape != (3,):
             raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} returned a wrench of "
-                                  f"shapes {wrench.force_N.shape} and {wrench.torque_Nm.shape} at t={t_s:.6g} s; "
-                                  f"expected (3,) and (3,)")
-        if not math.isfinite(float(wrench.force_N.sum() + wrench.torque_Nm.sum())):  # NaN or inf anywhere
+                                  f"shapes {force.shape} and {torque.shape} at t={t_s:.6g} s; expected (3,) and (3,)")
+        # a sum is NaN or inf iff a term is (or it overflows); Python's sum of these short lists is several times
+        # cheaper than numpy's sum of a small array
+        if not math.isfinite(sum(force.tolist()) + sum(torque.tolist())):
             raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} returned a "
                                   f"non-finite wrench {wrench.to_array().tolist()} at t={t_s:.6g} s")
         diagnostics = result.diagnostics
@@ -153,7 +155,7 @@ class SlaveProxy:
             raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} returned "
                                   f"diagnostics of shape {diagnostics.shape} at t={t_s:.6g} s; it declares "
                                   f"{self._n_diagnostics}: {', '.join(self.diagnostic_names)}")
-        if self._n_diagnostics and not math.isfinite(float(diagnostics.sum())):
+        if self._n_diagnostics and not math.isfinite(sum(diagnostics.tolist())):
             k = int(np.flatnonzero(~np.isfinite(diagnostics))[0])
             raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} returned diagnostic "
                                   f"{self.diagnostic_names[k]}={diagnostics[k]} at t={t_s:.6g} s")

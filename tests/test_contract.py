@@ -495,7 +495,7 @@ BAD_RESULTS = [  # (slave info, its reply, what the SimulationError must say)
 ]
 
 
-@pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")  # inf - inf in the finiteness sum
+@pytest.mark.filterwarnings("error::RuntimeWarning")  # one error, no numpy warning on inf - inf first
 @pytest.mark.parametrize("info, reply, fragment", BAD_RESULTS, ids=[row[2][:40] for row in BAD_RESULTS])
 def test_bad_results_are_errors_naming_wheel_kind_and_what(info, reply, fragment):
     terrain = a_terrain()
@@ -558,3 +558,13 @@ def test_the_committed_terrain_does_not_depend_on_the_stepping_order():
     b.commit()
     np.testing.assert_array_equal(a.heights, b.heights)
     assert a.heights.tobytes() == b.heights.tobytes()
+
+
+def test_a_deforming_wheel_beyond_the_grid_gets_an_empty_window_and_stages_nothing():
+    terrain = a_terrain()
+    reply = lambda step: StepResult(Wrench(), np.zeros(0), {"height": np.zeros(step.window.shape)})  # noqa: E731
+    proxy = started(Probe(HEIGHT_ONLY, reply), "w", terrain)
+    proxy.do_step(0.0, 1e-3, a_state(0.0, position=(5.0, 0.5, 0.2), rotation=HEADING_X))
+    window = proxy.slave.steps[0].window
+    assert window.shape == (0, 3) and not terrain.has_staged_changes  # j in [floor(4.5), ceil(5.5) + 1)
+    assert StepInput.from_bytes(proxy.slave.steps[0].to_bytes()).window.shape == (0, 3)
