@@ -35,8 +35,8 @@ def flat_rover(contact: dict, end_time_s: float = 2.0, gravity="moon", **rover) 
     return data
 
 
-def run(data: dict, out: Path, observers=()) -> tuple[pd.DataFrame, dict]:
-    scenario = parse_scenario(copy.deepcopy(data), EXAMPLES)
+def run(data: dict, out: Path, observers=(), base_dir: Path = EXAMPLES) -> tuple[pd.DataFrame, dict]:
+    scenario = parse_scenario(copy.deepcopy(data), base_dir)
     summary = run_scenario(scenario, out, progress=False, extra_observers=observers)
     return pd.read_csv(out / "timeseries.csv"), summary
 
