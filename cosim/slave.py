@@ -101,11 +101,18 @@ class SlaveProxy:
         self._require("setup", _CREATED)
         self.wheel, self.terrain = wheel, terrain
         for spec in self.info.window_layers:
-            if spec.name != INITIAL_HEIGHT_LAYER:
-                terrain.layer(spec.name, np.dtype(spec.dtype))  # made (zeros) before the first window is cut
+            self._check_layer(spec, terrain)
         self._window_half_length_m = wheel.radius_m + wheel.grouser_height_m
         self.slave.setup(wheel, terrain.soil)
         self.phase = _SET_UP
+
+    def _check_layer(self, spec, terrain) -> None:
+        """Make a declared layer (zeros) before the first window is cut; refuse one held in another dtype."""
+        dtype = np.dtype(spec.dtype)
+        layer = terrain.initial_heights if spec.name == INITIAL_HEIGHT_LAYER else terrain.layer(spec.name, dtype)
+        if layer.dtype != dtype:
+            raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} declares terrain layer "
+                                  f"{spec.name!r} as {dtype}; the terrain holds it as {layer.dtype}")
 
     def start(self, t0_s: float) -> None:
         self._require("start", _SET_UP)

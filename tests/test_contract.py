@@ -365,6 +365,18 @@ def test_get_set_state_only_for_slaves_declaring_they_can():
     assert undeclared.slave.value == 0.5
 
 
+@pytest.mark.parametrize("layers, held", [((LayerSpec("sinkage_m", "float32"), LayerSpec("sinkage_m")), "float32"),
+                                          ((LayerSpec("height"), LayerSpec("height", "float32")), "float64"),
+                                          ((LayerSpec("height"), LayerSpec("initial_height", "float32")), "float64")])
+def test_a_layer_declared_in_another_dtype_than_the_terrain_holds_is_refused_at_setup(layers, held):
+    terrain = a_terrain()
+    started(Probe(SlaveInfo("window", layers[:1])), "front", terrain)
+    with pytest.raises(SimulationError) as error:
+        SlaveProxy("rear", Probe(SlaveInfo("window", layers[1:])), "scm").setup(SPEC, terrain)
+    assert str(error.value) == (f"contact slave 'scm' of wheel 'rear' declares terrain layer {layers[1].name!r} as "
+                                f"{layers[1].dtype}; the terrain holds it as {held}")
+
+
 # -- the terrain served -------------------------------------------------------------------------------------
 def test_a_slave_needing_no_terrain_gets_none():
     proxy = started(Probe())
@@ -561,8 +573,10 @@ def test_the_committed_terrain_does_not_depend_on_the_stepping_order():
 
 
 def test_a_deforming_wheel_beyond_the_grid_gets_an_empty_window_and_stages_nothing():
+    def reply(step):
+        return StepResult(Wrench(), np.zeros(0), {"height": np.zeros(step.window.shape)})
+
     terrain = a_terrain()
-    reply = lambda step: StepResult(Wrench(), np.zeros(0), {"height": np.zeros(step.window.shape)})  # noqa: E731
     proxy = started(Probe(HEIGHT_ONLY, reply), "w", terrain)
     proxy.do_step(0.0, 1e-3, a_state(0.0, position=(5.0, 0.5, 0.2), rotation=HEADING_X))
     window = proxy.slave.steps[0].window
