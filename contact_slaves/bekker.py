@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cosim.contract import CONTACT_PLANE, Diagnostic, SlaveInfo, StepResult, Wrench
+from cosim.contract import CONTACT_PLANE, WRENCH_SIZE, Diagnostic, SlaveInfo, StepResult, Wrench
 from cosim.slave import ContactSlave
 from cosim.terrain import SoilParameters
 from cosim._jit import njit
@@ -258,40 +258,42 @@ def side_force(load, theta1, theta2, v_lateral, speed, p):
 
 
 @njit
-def bekker_diagnostics(sinkage, slip, load, contact_area, pull, thrust, theta1):
-    """The diagnostics in the order of BekkerSlave.info.diagnostics."""
-    diagnostics = np.empty(BEKKER_DIAGNOSTICS)
-    diagnostics[0] = sinkage
-    diagnostics[1] = slip
-    diagnostics[2] = load
-    diagnostics[3] = contact_area
-    diagnostics[4] = pull + thrust
-    diagnostics[5] = thrust
-    diagnostics[6] = theta1
-    return diagnostics
+def store_diagnostics(out, sinkage, slip, load, contact_area, pull, thrust, theta1):
+    """Write the diagnostics into ``out`` in the order of BekkerSlave.info.diagnostics."""
+    out[0] = sinkage
+    out[1] = slip
+    out[2] = load
+    out[3] = contact_area
+    out[4] = pull + thrust
+    out[5] = thrust
+    out[6] = theta1
 
 
 @njit
 def bekker_wheel_step(centre, rotation, velocity, omega, plane, p):
-    """One single-point Bekker evaluation: wheel state + contact plane -> (force, torque, diagnostics).
+    """One single-point Bekker evaluation: wheel state + contact plane -> [force 3, torque 3, diagnostics 7].
 
-    ``plane`` is ContactPlane.values, ``p`` packed as PACKED_PARAMETERS. Diagnostics: sinkage, slip, load,
-    contact area, drawbar pull, grouser thrust, entry angle (the order of BekkerSlave.info.diagnostics).
+    ``plane`` is ContactPlane.values, ``p`` packed as PACKED_PARAMETERS; the wrench is world frame, on the
+    wheel, about its centre. Diagnostics: sinkage, slip, load, contact area, drawbar pull, grouser thrust,
+    entry angle (the order of BekkerSlave.info.diagnostics). One array out: each array a compiled function
+    returns costs a boxing (about 1 us), more than the arithmetic of most steps.
     """
+    out = np.zeros(WRENCH_SIZE + BEKKER_DIAGNOSTICS)
     radius = p[P_RADIUS]
     axle = np.ascontiguousarray(rotation[:, 1])
-    sinkage, _, e_x, e_z, _, v_forward, v_normal, v_lateral, spin = contact_kinematics(
-        centre, axle, velocity, omega, radius, plane)
+    sinkage, e_x, e_z, v_forward, v_normal, v_lateral, spin = contact_kinematics(centre, axle, velocity, omega,
+                                                                                 radius, plane)
     if sinkage <= 0.0:
-        return np.zeros(3), np.zeros(3), np.zeros(BEKKER_DIAGNOSTICS)
+        return out
     slip, speed, mobilization, travel = rolling_state(spin, v_forward, p)
     pull, load, resist, theta1, theta2 = arc_forces(sinkage, slip, mobilization, travel, p)
     thrust, grouser_torque = grouser_forces(sinkage, rotation, e_x, e_z, slip, theta1, theta2, mobilization, p)
     load = damped_normal_load(load, v_normal, p)
     contact_length, lateral = side_force(load, theta1, theta2, v_lateral, speed, p)
-    force, torque = local_to_world_wrench(e_x, e_z, axle, pull + thrust, load, lateral, -(resist + grouser_torque),
-                                          radius - 0.5 * sinkage)
-    return force, torque, bekker_diagnostics(sinkage, slip, load, contact_length * p[P_WIDTH], pull, thrust, theta1)
+    out[0:3], out[3:6] = local_to_world_wrench(e_x, e_z, axle, pull + thrust, load, lateral,
+                                               -(resist + grouser_torque), radius - 0.5 * sinkage)
+    store_diagnostics(out[WRENCH_SIZE:], sinkage, slip, load, contact_length * p[P_WIDTH], pull, thrust, theta1)
+    return out
 
 
 class BekkerSlave(ContactSlave):
@@ -328,7 +330,6 @@ class BekkerSlave(ContactSlave):
 
     def do_step(self, step):
         state = step.state
-        force, torque, diagnostics = bekker_wheel_step(
-            state.position_m, state.rotation, state.velocity_m_per_s, state.angular_velocity_rad_per_s,
-            step.plane.values, self.packed)
-        return StepResult(Wrench(force, torque), diagnostics)
+        out = bekker_wheel_step(state.position_m, state.rotation, state.velocity_m_per_s,
+                                state.angular_velocity_rad_per_s, step.plane.values, self.packed)
+        return StepResult(Wrench(out[0:3], out[3:WRENCH_SIZE]), out[WRENCH_SIZE:])

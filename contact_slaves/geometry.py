@@ -25,10 +25,10 @@ def cross3(a, b):
 def contact_kinematics(centre, axle, velocity, omega, radius, plane):
     """The wheel's sinkage below the contact plane (ContactPlane.values) and its motion in the contact frame.
 
-    Returns (sinkage_m, n_points, e_x, e_z, surface_point, v_forward, v_normal, v_lateral, spin).
+    Returns (sinkage_m, e_x, e_z, v_forward, v_normal, v_lateral, spin).
     """
     sinkage = plane_sinkage(centre[0], centre[1], centre[2], axle[0], axle[1], axle[2], radius, plane)
-    px, py, pz, nx, ny, nz, points = plane[0], plane[1], plane[2], plane[3], plane[4], plane[5], int(plane[7])
+    nx, ny, nz = plane[3], plane[4], plane[5]
     dot = nx * axle[0] + ny * axle[1] + nz * axle[2]
     e_z = np.array([nx - dot * axle[0], ny - dot * axle[1], nz - dot * axle[2]])
     e_z /= math.sqrt(e_z[0] ** 2 + e_z[1] ** 2 + e_z[2] ** 2)
@@ -37,7 +37,7 @@ def contact_kinematics(centre, axle, velocity, omega, radius, plane):
     v_normal = velocity[0] * e_z[0] + velocity[1] * e_z[1] + velocity[2] * e_z[2]
     v_lateral = velocity[0] * axle[0] + velocity[1] * axle[1] + velocity[2] * axle[2]
     spin = omega[0] * axle[0] + omega[1] * axle[1] + omega[2] * axle[2]
-    return sinkage, points, e_x, e_z, np.array([px, py, pz]), v_forward, v_normal, v_lateral, spin
+    return sinkage, e_x, e_z, v_forward, v_normal, v_lateral, spin
 
 
 @njit
@@ -55,13 +55,12 @@ def local_to_world_wrench(e_x, e_z, axle, forward_N, normal_N, lateral_N, spin_t
 class ContactFrame:
     """The contact plane of one step and the wheel's motion resolved in it (world coordinates)."""
 
-    __slots__ = ("sinkage_m", "points", "e_x", "e_z", "axle", "surface_point", "v_forward", "v_normal",
-                 "v_lateral", "spin_rad_per_s")
+    __slots__ = ("sinkage_m", "e_x", "e_z", "axle", "v_forward", "v_normal", "v_lateral", "spin_rad_per_s")
 
     def __init__(self, state, radius_m: float, plane):
         self.axle = np.ascontiguousarray(state.rotation[:, 1])
-        (self.sinkage_m, self.points, self.e_x, self.e_z, self.surface_point, self.v_forward, self.v_normal,
-         self.v_lateral, self.spin_rad_per_s) = contact_kinematics(
+        (self.sinkage_m, self.e_x, self.e_z, self.v_forward, self.v_normal, self.v_lateral,
+         self.spin_rad_per_s) = contact_kinematics(
             state.position_m, self.axle, state.velocity_m_per_s, state.angular_velocity_rad_per_s, radius_m,
             plane.values)
 

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cosim.contract import CONTACT_PLANE, Diagnostic, SlaveInfo, StepResult, Wrench
+from cosim.contract import CONTACT_PLANE, WRENCH_SIZE, Diagnostic, SlaveInfo, StepResult, Wrench
 from cosim.slave import ContactSlave
 
 from cosim._jit import njit
@@ -77,25 +77,47 @@ def rim_point_velocity(velocity, omega, e_z, sinkage, radius):
     return v_point - v_normal * e_z, lever
 
 
+# Layout of the packed parameter vector handed to the compiled step (set up once per wheel), read through the
+# P_* indices, each looked up by its name here.
+PACKED_PARAMETERS = ("radius_m", "stiffness_N_per_m", "damping_N_s_per_m", "friction_coefficient",
+                     "friction_regularization_m_per_s", "slip_speed_eps_m_per_s", "prediction_steps", "rim_mass_kg")
+P_RADIUS = PACKED_PARAMETERS.index("radius_m")
+P_STIFFNESS = PACKED_PARAMETERS.index("stiffness_N_per_m")
+P_DAMPING = PACKED_PARAMETERS.index("damping_N_s_per_m")
+P_MU = PACKED_PARAMETERS.index("friction_coefficient")
+P_V_REG = PACKED_PARAMETERS.index("friction_regularization_m_per_s")
+P_EPS = PACKED_PARAMETERS.index("slip_speed_eps_m_per_s")
+P_PREDICTION_STEPS = PACKED_PARAMETERS.index("prediction_steps")
+P_RIM_MASS = PACKED_PARAMETERS.index("rim_mass_kg")
+PENALTY_DIAGNOSTICS = 4  # sinkage, slip, load, friction: SINGLE_POINT_DIAGNOSTICS
+
+
 @njit
-def penalty_wheel_step(centre, rotation, velocity, omega, plane, radius, step_s, stiffness, damping, mu, v_reg, eps,
-                       prediction_steps, rim_mass_kg):
-    """Penalty contact: wheel state + contact plane -> (force, torque, [sinkage, slip, load, friction])."""
+def penalty_wheel_step(centre, rotation, velocity, omega, plane, step_s, p):
+    """Penalty contact: wheel state + contact plane -> [force 3, torque 3, sinkage, slip, load, friction].
+
+    ``plane`` is ContactPlane.values, ``p`` packed as PACKED_PARAMETERS; one array out (see bekker_wheel_step).
+    """
+    out = np.zeros(WRENCH_SIZE + PENALTY_DIAGNOSTICS)
+    diagnostics = out[WRENCH_SIZE:]
+    radius = p[P_RADIUS]
     axle = np.ascontiguousarray(rotation[:, 1])
-    sinkage, points, e_x, e_z, _, v_forward, v_normal, v_lateral, spin = contact_kinematics(
-        centre, axle, velocity, omega, radius, plane)
+    sinkage, e_x, e_z, v_forward, v_normal, v_lateral, spin = contact_kinematics(centre, axle, velocity, omega,
+                                                                                 radius, plane)
     rate = -v_normal
-    normal = penalty_normal_force(sinkage + prediction_steps * step_s * rate, rate, stiffness, damping)
-    diagnostics = np.zeros(4)
+    normal = penalty_normal_force(sinkage + p[P_PREDICTION_STEPS] * step_s * rate, rate, p[P_STIFFNESS],
+                                  p[P_DAMPING])
     diagnostics[0] = max(sinkage, 0.0)
-    diagnostics[1] = slip_ratio(spin, radius, v_forward, eps)
+    diagnostics[1] = slip_ratio(spin, radius, v_forward, p[P_EPS])
     if normal == 0.0:
-        return np.zeros(3), np.zeros(3), diagnostics
+        return out
     v_tangential, lever = rim_point_velocity(velocity, omega, e_z, sinkage, radius)
-    friction = linearly_implicit_friction(normal, v_tangential, mu, v_reg, step_s, rim_mass_kg)
+    friction = linearly_implicit_friction(normal, v_tangential, p[P_MU], p[P_V_REG], step_s, p[P_RIM_MASS])
     diagnostics[2] = normal
     diagnostics[3] = math.sqrt(friction[0] ** 2 + friction[1] ** 2 + friction[2] ** 2)
-    return normal * e_z + friction, cross3(lever, friction), diagnostics
+    out[0:3] = normal * e_z + friction
+    out[3:6] = cross3(lever, friction)
+    return out
 
 
 # the diagnostics of the penalty and rigid tiers
@@ -114,11 +136,19 @@ class PenaltySlave(ContactSlave):
     def __init__(self, params: PenaltyParameters | None = None):
         self.params = params or PenaltyParameters()
 
+    def setup(self, wheel, soil):
+        super().setup(wheel, soil)
+        p = self.params
+        # the rim's smallest contact mass: a free wheel's m/3 (see linearly_implicit_friction)
+        values = dict(radius_m=wheel.radius_m, stiffness_N_per_m=p.stiffness_N_per_m,
+                      damping_N_s_per_m=p.damping_N_s_per_m, friction_coefficient=p.friction_coefficient,
+                      friction_regularization_m_per_s=p.friction_regularization_m_per_s,
+                      slip_speed_eps_m_per_s=p.slip_speed_eps_m_per_s, prediction_steps=p.prediction_steps,
+                      rim_mass_kg=wheel.mass_kg / 3.0)
+        self.packed = np.array([values[name] for name in PACKED_PARAMETERS], dtype=float)
+
     def do_step(self, step):
-        p, w, state = self.params, self.wheel, step.state
-        force, torque, diagnostics = penalty_wheel_step(
-            state.position_m, state.rotation, state.velocity_m_per_s, state.angular_velocity_rad_per_s,
-            step.plane.values, w.radius_m, step.step_s, p.stiffness_N_per_m, p.damping_N_s_per_m,
-            p.friction_coefficient, p.friction_regularization_m_per_s, p.slip_speed_eps_m_per_s, p.prediction_steps,
-            w.mass_kg / 3.0)
-        return StepResult(Wrench(force, torque), diagnostics)
+        state = step.state
+        out = penalty_wheel_step(state.position_m, state.rotation, state.velocity_m_per_s,
+                                 state.angular_velocity_rad_per_s, step.plane.values, step.step_s, self.packed)
+        return StepResult(Wrench(out[0:3], out[3:WRENCH_SIZE]), out[WRENCH_SIZE:])

@@ -215,7 +215,6 @@ def test_wheel_above_the_plane_gets_nothing():
     slave = BekkerSlave()
     slave.setup(WheelSpec("w", R, B, 2.0, 12, 0.01, 25.0, 1.62), SOILS["paper_table1"])
     plane = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0])  # z = 0, nothing in contact
-    force, torque, diagnostics = bekker_wheel_step(np.array([0.0, 0.0, R + 0.01]), np.eye(3), np.array([0.1, 0, 0]),
-                                                   np.array([0.0, 1.0, 0.0]), plane, slave.packed)
-    assert not force.any() and not torque.any()
-    assert diagnostics.shape == (len(BekkerSlave.info.diagnostics),) and not diagnostics.any()
+    out = bekker_wheel_step(np.array([0.0, 0.0, R + 0.01]), np.eye(3), np.array([0.1, 0, 0]), np.array([0.0, 1.0, 0.0]),
+                            plane, slave.packed)
+    assert out.shape == (6 + len(BekkerSlave.info.diagnostics),) and not out.any()  # wrench 6, then diagnostics

@@ -2,7 +2,16 @@
 import numpy as np
 import pytest
 
+from contact_slaves import penalty
+from contact_slaves.penalty import PenaltyParameters, PenaltySlave
+from contact_slaves.rigid import RigidSlave
+from cosim.contract import WheelSpec, WheelState
+from cosim.slave import SlaveProxy
+from cosim.terrain import flat_terrain
+
 from conftest import flat_rover
+
+SINKAGE = PenaltySlave.info.diagnostic_names.index("sinkage_m")  # the penalty and rigid tiers report the same
 
 class MechanicalEnergy:
     """Kinetic + gravitational energy of chassis (translation) and wheels, plus the contact springs.
@@ -26,7 +35,7 @@ class MechanicalEnergy:
             energy += w.mass_kg * (0.5 * v.dot(v) + g * state.position_m[2])
             energy += 0.5 * (0.5 * w.mass_kg * w.radius_m ** 2) * spin ** 2
         for result in results or ():
-            energy += 0.5 * self.stiffness * result.diagnostics["sinkage_m"] ** 2
+            energy += 0.5 * self.stiffness * result.diagnostics[SINKAGE] ** 2
         self.rows.append((t_s, energy, states[0].velocity_m_per_s[2]))
 
     def close(self, error):
@@ -117,3 +126,45 @@ def test_rigid_friction_slides_when_the_cone_is_too_narrow(run_in):
     window = frame["time_s"].between(0.4, 1.0)
     slope = np.polyfit(frame["time_s"][window], speed[window], 1)[0]
     assert slope == pytest.approx(expected, rel=0.05)
+
+
+def resting_step(slave, depth_m, radius_m=0.125):
+    """One proxy step of an upright wheel at rest, its rim ``depth_m`` below flat ground at z = 0."""
+    proxy = SlaveProxy("w", slave)
+    proxy.setup(WheelSpec("w", radius_m, 0.125, 2.0, 0, 0.0, 25.0, 9.81), flat_terrain((0.0, 2.0), (-0.2, 0.2), 0.01))
+    proxy.start(0.0)
+    state = WheelState("w", 0.0, np.array([1.0, 0.0, radius_m - depth_m]), np.eye(3), np.zeros(3), np.zeros(3))
+    return proxy.do_step(0.0, 1e-3, state)
+
+
+def test_penalty_wheel_at_rest_carries_stiffness_times_penetration():
+    k, z = 1.5e5, 0.002
+    result = resting_step(PenaltySlave(PenaltyParameters(stiffness_N_per_m=k)), z)
+    np.testing.assert_allclose(result.wrench.force_N, [0.0, 0.0, k * z], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(result.wrench.torque_Nm, 0.0, atol=1e-12)
+    diagnostics = dict(zip(PenaltySlave.info.diagnostic_names, result.diagnostics))
+    assert diagnostics["sinkage_m"] == pytest.approx(z, rel=1e-9)
+    assert diagnostics["wheel_load_N"] == pytest.approx(k * z, rel=1e-9)
+    assert diagnostics["friction_force_N"] == 0.0
+    lifted = resting_step(PenaltySlave(), -0.001)  # 1 mm above the ground: nothing
+    assert not lifted.wrench.to_array().any() and not lifted.diagnostics.any()
+
+
+def test_penalty_packed_parameters_sit_at_their_named_indices():
+    names = [name for name in dir(penalty) if name.startswith("P_")]
+    assert sorted(getattr(penalty, name) for name in names) == list(range(len(penalty.PACKED_PARAMETERS)))
+    params = PenaltyParameters(1.0e5, 300.0, 0.5, 0.03, 2e-3, 0.5)
+    slave = PenaltySlave(params)
+    slave.setup(WheelSpec("w", 0.2, 0.1, 3.0), None)
+    values = {name: slave.packed[getattr(penalty, name)] for name in names}
+    assert values == {"P_RADIUS": 0.2, "P_STIFFNESS": 1.0e5, "P_DAMPING": 300.0, "P_MU": 0.5, "P_V_REG": 0.03,
+                      "P_EPS": 2e-3, "P_PREDICTION_STEPS": 0.5, "P_RIM_MASS": 1.0}
+
+
+def test_rigid_wheel_at_rest_carries_its_contact_spring():
+    result = resting_step(RigidSlave(), 1e-4)
+    diagnostics = dict(zip(RigidSlave.info.diagnostic_names, result.diagnostics))
+    assert diagnostics["sinkage_m"] == pytest.approx(1e-4, rel=1e-9)
+    # at rest only the spring k = m_eff (stiffness_per_step / h)^2 acts, m_eff the supported 25 kg
+    assert diagnostics["wheel_load_N"] == pytest.approx(25.0 * (0.3 / 1e-3) ** 2 * 1e-4, rel=1e-9)
+    np.testing.assert_allclose(result.wrench.force_N, [0.0, 0.0, diagnostics["wheel_load_N"]], atol=1e-9)
