@@ -54,9 +54,12 @@ Per communication step, for the terrain nodes in a window around the wheel:
    than the soil's angle of repose exchange a quarter of the excess height per sweep (volume-exact,
    order-free Jacobi sweeps) until no slope exceeds it or ``erosion_iterations`` is reached.
 
-All changes (heights, plastic sinkage, shear) are *staged* on the shared terrain and committed by the
-orchestrator after every slave stepped, so wheels sharing the soil see the same state and results do
-not depend on the wheel order. Per-step work is proportional to the window, not the terrain.
+The slave never holds the terrain: its proxy serves it the footprint window (SlaveInfo terrain "window":
+the height, the undisturbed height and the SCM layers on the footprint plus ``margin_nodes`` + 1 nodes), and
+the slave returns all changes (heights, plastic sinkage, shear) as deltas on that window. The proxy stages
+them and the orchestrator commits them after every slave stepped, so wheels sharing the soil see the same
+state and results do not depend on the wheel order. Per-step work is proportional to the window, not the
+terrain.
 
 Coupling: the elastic branch is the stiff part (K_e times the patch area). Held over a 1 ms step it is
 evaluated one step ahead from the twist (``prediction_steps``, as for the penalty tier), and K_e is
@@ -72,9 +75,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cosim._jit import njit
-from cosim.contract import StepResult, Wrench
+from cosim.contract import (HEIGHT_LAYER, INITIAL_HEIGHT_LAYER, TERRAIN_WINDOW, Diagnostic, LayerSpec, SlaveInfo,
+                            StepResult, Wrench)
 from cosim.slave import ContactSlave
-from cosim.terrain import SoilParameters
+from cosim.terrain import SoilParameters, footprint_window
 
 from .geometry import cross3, slip_ratio
 
@@ -235,122 +239,103 @@ def _lowest_on_band(corners, u):
 
 
 # -- one step ---------------------------------------------------------------------------------------------
-# Layout of the packed model vector (model_vector) and of the diagnostics the compiled step returns.
+# Layout of the packed vectors the compiled step takes: the model (model_vector), the soil (soil_vector) and
+# the body's geometry (wheel_geometry; a plate: [length along the heading, width]), and of the diagnostics
+# it returns (DIAGNOSTIC_LAYOUT).
 (M_ELASTIC, M_DAMPING_RATIO, M_BULLDOZING, M_FLOW_FRACTION, M_EROSION, M_EROSION_SWEEPS, M_MARGIN, M_PREDICTION,
  M_EROSION_TOLERANCE, M_MASS, M_STIFFNESS_PER_STEP, M_TERRAIN_NORMAL, M_KEEP_SHEAR, M_NODE_TIME_SHEAR) = range(14)
+S_K_C, S_K_PHI, S_N, S_COHESION, S_TAN_PHI, S_SHEAR_K, S_TAN_REPOSE = range(7)
+G_RADIUS, G_WIDTH, G_GROUSER_COUNT, G_GROUSER_HEIGHT, G_GROUSER_THICKNESS = range(5)
+G_PLATE_LENGTH = 0  # a plate's width is at G_WIDTH
 DIAGNOSTIC_LAYOUT = ("sinkage_m", "contact_nodes", "contact_area_m2", "characteristic_width_m", "displaced_volume_m3",
                      "bulldozed_volume_m3", "erosion_sweeps", "wheel_load_N", "elastic_modulus_Pa_per_m",
                      "contact_length_m", "entry_angle_rad", "drawbar_pull_N", "shear_thrust_N",
                      "compaction_resistance_N")
 N_DIAGNOSTICS = len(DIAGNOSTIC_LAYOUT)
-_MIN_NORMAL_Z = 0.2
+(D_SINKAGE, D_CONTACT_NODES, D_CONTACT_AREA, D_CHARACTERISTIC_WIDTH, D_DISPLACED_VOLUME, D_BULLDOZED_VOLUME,
+ D_EROSION_SWEEPS, D_WHEEL_LOAD, D_ELASTIC_MODULUS, D_CONTACT_LENGTH, D_ENTRY_ANGLE, D_DRAWBAR_PULL, D_SHEAR_THRUST,
+ D_COMPACTION_RESISTANCE) = range(N_DIAGNOSTICS)
+_MIN_NORMAL_Z = 0.2  # steepest rim facet whose true area counts (78 deg); beyond it A/n_z would blow up
 SUBCELL_SAMPLES = 4  # along the heading, per cell
 
 
 @njit
-def _bilinear_height(heights, x_min, y_min, spacing, x, y):
-    """Height of the bilinear surface at (x, y), clamped to the grid."""
-    nx, ny = heights.shape
-    u = min(max((x - x_min) / spacing, 0.0), nx - 1.0)
-    v = min(max((y - y_min) / spacing, 0.0), ny - 1.0)
-    i = min(int(u), nx - 2)
-    j = min(int(v), ny - 2)
+def _bilinear_height(heights, i0, j0, x_min, y_min, spacing, x, y):
+    """Height of the bilinear surface at (x, y) on a window of the grid (window node (a, b) is grid node
+    (i0 + a, j0 + b)), clamped to the window: at the terrain's edge the window's edge is the grid's."""
+    ni, nj = heights.shape
+    u = min(max((x - x_min) / spacing, float(i0)), i0 + ni - 1.0)
+    v = min(max((y - y_min) / spacing, float(j0)), j0 + nj - 1.0)
+    i = min(int(u), i0 + ni - 2)
+    j = min(int(v), j0 + nj - 2)
     fu, fv = u - i, v - j
-    return ((heights[i, j] * (1.0 - fu) + heights[i + 1, j] * fu) * (1.0 - fv)
-            + (heights[i, j + 1] * (1.0 - fu) + heights[i + 1, j + 1] * fu) * fv)  # steepest rim facet whose true area counts (78 deg); beyond it A/n_z would blow up
+    a, b = i - i0, j - j0
+    return ((heights[a, b] * (1.0 - fu) + heights[a + 1, b] * fu) * (1.0 - fv)
+            + (heights[a, b + 1] * (1.0 - fu) + heights[a + 1, b + 1] * fu) * fv)
 
 
 @njit
-def _terrain_normal(heights, i, j, spacing):
-    """Upward unit normal of the height field at node (i, j) from central differences."""
-    nx, ny = heights.shape
-    i_lo, i_hi = max(i - 1, 0), min(i + 1, nx - 1)
-    j_lo, j_hi = max(j - 1, 0), min(j + 1, ny - 1)
-    dhdx = (heights[i_hi, j] - heights[i_lo, j]) / (spacing * max(i_hi - i_lo, 1))
-    dhdy = (heights[i, j_hi] - heights[i, j_lo]) / (spacing * max(j_hi - j_lo, 1))
+def _terrain_normal(heights, a, b, spacing):
+    """Upward unit normal of the height field at window node (a, b) from central differences (one-sided at
+    the window's edge, which for the nodes under the body is only ever the terrain's edge)."""
+    ni, nj = heights.shape
+    a_lo, a_hi = max(a - 1, 0), min(a + 1, ni - 1)
+    b_lo, b_hi = max(b - 1, 0), min(b + 1, nj - 1)
+    dhdx = (heights[a_hi, b] - heights[a_lo, b]) / (spacing * max(a_hi - a_lo, 1))
+    dhdy = (heights[a, b_hi] - heights[a, b_lo]) / (spacing * max(b_hi - b_lo, 1))
     norm = math.sqrt(dhdx * dhdx + dhdy * dhdy + 1.0)
     return -dhdx / norm, -dhdy / norm, 1.0 / norm
 
 
 @njit
-def scm_body_step(body, centre, rotation, velocity, omega, heights, initial_heights, plastic, shear_x, shear_y,
-                  x_min, y_min, spacing, geometry, soil, model, step_s):
-    """One SCM evaluation for a wheel (body 0) or a flat plate (body 1).
-
-    geometry: wheel [radius, width, grouser count, grouser height, grouser thickness];
-              plate [length along forward, width].
-    soil: [k_c, k_phi, n, cohesion, tan phi, K, tan repose].
-    model: packed as the M_* indices (model_vector).
-    Returns (force, torque, diagnostics, i0, j0, d_height, d_plastic, d_shear_x, d_shear_y); the deltas
-    cover the window [i0:i0+a, j0:j0+b]; diagnostics as DIAGNOSTIC_LAYOUT. Sinkage: the deepest rim point
-    over a node in contact below the undisturbed surface ``initial_heights`` (grousers not counted).
-    """
-    nx, ny = heights.shape
+def _heading_frame(rotation, velocity, omega):
+    """The body's horizontal heading (fx, fy) = axle x z and lateral (ax, ay) = z x heading, its spin about
+    the axle and its speed along the heading."""
     axle = rotation[:, 1]
-    fx, fy = axle[1], -axle[0]  # forward = axle x z (horizontal)
+    fx, fy = axle[1], -axle[0]
     fnorm = math.sqrt(fx * fx + fy * fy)
     fx, fy = fx / fnorm, fy / fnorm
-    ax, ay = -fy, fx  # horizontal lateral = z x forward
+    ax, ay = -fy, fx
     spin = omega[0] * axle[0] + omega[1] * axle[1] + omega[2] * axle[2]
     v_forward = velocity[0] * fx + velocity[1] * fy
+    return fx, fy, ax, ay, spin, v_forward
+
+
+@njit
+def _body_outline(body, rotation, fx, fy, geometry, spacing):
+    """The body's half-length along the heading ("radius": the wheel's radius, half the plate's length), its
+    width, how far grousers reach beyond the rim, and the grouser plates in the lower half (none on a plate)."""
     if body == BODY_WHEEL:
-        radius, width = geometry[0], geometry[1]
-        half_length = radius + geometry[3]
+        radius, width, grouser_height = geometry[G_RADIUS], geometry[G_WIDTH], geometry[G_GROUSER_HEIGHT]
         body_x = rotation[:, 0]
         spin_angle = math.atan2(body_x[0] * fx + body_x[1] * fy, -body_x[2])
-        corners, u_range, active = _grouser_bands(spin_angle, int(geometry[2]), radius, geometry[3],
-                                                  max(geometry[4], spacing))
+        corners, u_range, active = _grouser_bands(spin_angle, int(geometry[G_GROUSER_COUNT]), radius, grouser_height,
+                                                  max(geometry[G_GROUSER_THICKNESS], spacing))
     else:
-        radius, width = 0.5 * geometry[0], geometry[1]
-        half_length = radius
+        radius, width, grouser_height = 0.5 * geometry[G_PLATE_LENGTH], geometry[G_WIDTH], 0.0
         corners, u_range, active = _grouser_bands(0.0, 0, 1.0, 0.0, 0.0)
-    # window: the footprint's bounding box (forward half-length, lateral half-width) plus a margin
-    reach_x = half_length * abs(fx) + 0.5 * width * abs(ax)
-    reach_y = half_length * abs(fy) + 0.5 * width * abs(ay)
-    margin = int(model[M_MARGIN]) + 1
-    i0 = max(int(math.floor((centre[0] - reach_x - x_min) / spacing)) - margin, 0)
-    i1 = min(int(math.ceil((centre[0] + reach_x - x_min) / spacing)) + margin + 1, nx)
-    j0 = max(int(math.floor((centre[1] - reach_y - y_min) / spacing)) - margin, 0)
-    j1 = min(int(math.ceil((centre[1] + reach_y - y_min) / spacing)) + margin + 1, ny)
-    ni, nj = max(i1 - i0, 0), max(j1 - j0, 0)
-    d_height = np.zeros((ni, nj))
-    d_plastic = np.zeros((ni, nj))
-    d_shear_x = np.zeros((ni, nj))
-    d_shear_y = np.zeros((ni, nj))
-    force = np.zeros(3)
-    torque = np.zeros(3)
-    diagnostics = np.zeros(N_DIAGNOSTICS)
-    if ni == 0 or nj == 0:
-        return force, torque, diagnostics, i0, j0, d_height, d_plastic, d_shear_x, d_shear_y
+    return radius, width, grouser_height, corners, u_range, active
 
-    # pass 1: the body bottom over every node, the covered part of its cell, the patch's moments. The
-    # surface between nodes is the terrain's bilinear one, so a cell is covered where the body dips below
-    # it (SUBCELL_SAMPLES along the heading, exactly across the width): inside the patch every cell is
-    # whole, at its edges the covered part moves smoothly as the wheel rolls instead of node by node
-    # (which makes the load and Bekker's b jump, and the plastic soil ratchet the wheel deeper).
+
+@njit
+def _body_bottom(body, centre, fx, fy, ax, ay, radius, width, grouser_height, corners, u_range, active, heights, i0,
+                 j0, x_min, y_min, spacing):
+    """Pass 1a: the body's bottom over every window node of its footprint and the node's depth below it.
+
+    Returns per node: its heading and lateral coordinates (u, l) from the centre, its depth below the bottom
+    (-inf off the footprint), whether a grouser is lowest there, the bottom z (world; inf off the footprint),
+    the bottom's w in the wheel frame, the rim's w (for the sinkage) and whether the node is under the body.
+    """
+    ni, nj = heights.shape
     half = 0.5 * spacing
-    cover = np.zeros((ni, nj))  # covered fraction of the cell
-    depth = np.zeros((ni, nj))  # depth of the body bottom below the surface, over the covered part
-    centre_depth = np.zeros((ni, nj))  # ... and at the node itself (its plastic flow)
-    point_u = np.zeros((ni, nj))  # contact point, wheel frame (heading, lateral, up)
-    point_l = np.zeros((ni, nj))
-    point_w = np.zeros((ni, nj))
-    rim_w = np.zeros((ni, nj))  # rim bottom at the node (for the sinkage)
-    bottom = np.full((ni, nj), math.inf)  # the body's bottom over the node (z, world)
-    # over a rim cell's covered part: the means of the rim's slope u / sqrt(R^2 - u^2) and of its true-area
-    # factor R / sqrt(R^2 - u^2). At the front of a deep rut the slope changes a lot within one cell (it
-    # is unbounded at the rim's side), and a point sample there misses much of the compaction resistance.
-    rim_slope = np.zeros((ni, nj))
-    rim_facet = np.zeros((ni, nj))
-    in_contact = np.zeros((ni, nj), dtype=np.bool_)  # the node itself is under the body (it deforms)
-    touched = np.zeros((ni, nj), dtype=np.bool_)  # part of its cell is: it carries load
-    m0 = mu1 = mu2 = ml1 = ml2 = 0.0
-    front, rear = -math.inf, math.inf
-    # pass 1a: the body bottom over every node of the footprint and the node's own depth below it
     node_u = np.zeros((ni, nj))
     node_l = np.zeros((ni, nj))
     node_depth = np.full((ni, nj), -math.inf)
     on_grouser = np.zeros((ni, nj), dtype=np.bool_)
+    bottom = np.full((ni, nj), math.inf)
+    point_w = np.zeros((ni, nj))
+    rim_w = np.zeros((ni, nj))
+    in_contact = np.zeros((ni, nj), dtype=np.bool_)
     for a in range(ni):
         x = x_min + (i0 + a) * spacing - centre[0]
         for b in range(nj):
@@ -358,7 +343,7 @@ def scm_body_step(body, centre, rotation, velocity, omega, heights, initial_heig
             u = x * fx + y * fy
             lateral = x * ax + y * ay
             node_u[a, b], node_l[a, b] = u, lateral
-            if abs(lateral) >= 0.5 * width + half or abs(u) >= radius + half + (geometry[3] if body == BODY_WHEEL else 0.0):
+            if abs(lateral) >= 0.5 * width + half or abs(u) >= radius + half + grouser_height:
                 continue
             grouser = math.inf
             if body == BODY_WHEEL:
@@ -373,10 +358,64 @@ def scm_body_step(body, centre, rotation, velocity, omega, heights, initial_heig
             w = min(rim, grouser)
             bottom[a, b] = centre[2] + w
             point_w[a, b] = w
-            node_depth[a, b] = heights[i0 + a, j0 + b] - bottom[a, b] if w < math.inf else -math.inf
+            node_depth[a, b] = heights[a, b] - bottom[a, b] if w < math.inf else -math.inf
             in_contact[a, b] = node_depth[a, b] > 0.0
-    # pass 1b: the covered part of each cell. Inside the patch a cell is whole; a cell at its edge along the
-    # heading (a node whose neighbour there is on the other side of the edge) is cut by sub-samples
+    return node_u, node_l, node_depth, on_grouser, bottom, point_w, rim_w, in_contact
+
+
+@njit
+def _edge_cell_samples(body, centre_z, u, x, y, fx, fy, radius, heights, i0, j0, x_min, y_min, spacing):
+    """The sub-samples of a cell at the patch's edge along the heading where the rim dips below the terrain's
+    bilinear surface: (count, sum of their u, sum of their depths)."""
+    covered = 0
+    sum_u = sum_depth = 0.0
+    for k in range(SUBCELL_SAMPLES):
+        offset = ((k + 0.5) / SUBCELL_SAMPLES - 0.5) * spacing
+        uk = u + offset
+        if body == BODY_WHEEL:
+            wk = -math.sqrt(radius * radius - uk * uk) if abs(uk) < radius else math.inf
+        else:
+            wk = 0.0 if abs(uk) <= radius else math.inf
+        if wk == math.inf:
+            continue
+        dk = _bilinear_height(heights, i0, j0, x_min, y_min, spacing, x + offset * fx, y + offset * fy) - (centre_z + wk)
+        if dk > 0.0:
+            covered += 1
+            sum_u += uk
+            sum_depth += dk
+    return covered, sum_u, sum_depth
+
+
+@njit
+def _covered_cells(body, centre, fx, fy, radius, width, heights, i0, j0, x_min, y_min, spacing, node_u, node_l,
+                   node_depth, on_grouser, bottom, in_contact, point_w):
+    """Pass 1b: the covered part of each node's cell and the patch's moments.
+
+    The surface between nodes is the terrain's bilinear one, so a cell is covered where the body dips below
+    it (SUBCELL_SAMPLES along the heading, exactly across the width): inside the patch every cell is whole,
+    at its edges (a node whose neighbour along the heading is on the other side of the edge) the covered
+    part moves smoothly as the wheel rolls instead of node by node (which makes the load and Bekker's b
+    jump, and the plastic soil ratchet the wheel deeper). Sets the contact point's w of a cut cell in
+    ``point_w``. Returns per node the covered fraction of the cell, the depth over the covered part and at
+    the node itself, the contact point (u, l), the rim's mean slope and true-area factor over the covered
+    part, whether the cell carries load; and the patch's moments m0, mu1, mu2, ml1, ml2 and its front and
+    rear edge along the heading.
+    """
+    ni, nj = heights.shape
+    half = 0.5 * spacing
+    cover = np.zeros((ni, nj))
+    depth = np.zeros((ni, nj))
+    centre_depth = np.zeros((ni, nj))
+    point_u = np.zeros((ni, nj))
+    point_l = np.zeros((ni, nj))
+    # over a rim cell's covered part: the means of the rim's slope u / sqrt(R^2 - u^2) and of its true-area
+    # factor R / sqrt(R^2 - u^2). At the front of a deep rut the slope changes a lot within one cell (it
+    # is unbounded at the rim's side), and a point sample there misses much of the compaction resistance.
+    rim_slope = np.zeros((ni, nj))
+    rim_facet = np.zeros((ni, nj))
+    touched = np.zeros((ni, nj), dtype=np.bool_)
+    m0 = mu1 = mu2 = ml1 = ml2 = 0.0
+    front, rear = -math.inf, math.inf
     step_a, step_b = (1, 0) if abs(fx) >= abs(fy) else (0, 1)
     for a in range(ni):
         for b in range(nj):
@@ -397,23 +436,9 @@ def scm_body_step(body, centre, rotation, velocity, omega, heights, initial_heig
             sum_u = SUBCELL_SAMPLES * u
             sum_depth = SUBCELL_SAMPLES * node_depth[a, b]
             if edge and not on_grouser[a, b]:
-                covered = 0
-                sum_u = sum_depth = 0.0
-                x, y = x_min + (i0 + a) * spacing, y_min + (j0 + b) * spacing
-                for k in range(SUBCELL_SAMPLES):
-                    offset = ((k + 0.5) / SUBCELL_SAMPLES - 0.5) * spacing
-                    uk = u + offset
-                    if body == BODY_WHEEL:
-                        wk = -math.sqrt(radius * radius - uk * uk) if abs(uk) < radius else math.inf
-                    else:
-                        wk = 0.0 if abs(uk) <= radius else math.inf
-                    if wk == math.inf:
-                        continue
-                    dk = _bilinear_height(heights, x_min, y_min, spacing, x + offset * fx, y + offset * fy) - (centre[2] + wk)
-                    if dk > 0.0:
-                        covered += 1
-                        sum_u += uk
-                        sum_depth += dk
+                covered, sum_u, sum_depth = _edge_cell_samples(
+                    body, centre[2], u, x_min + (i0 + a) * spacing, y_min + (j0 + b) * spacing, fx, fy, radius,
+                    heights, i0, j0, x_min, y_min, spacing)
             if covered == 0 and not in_contact[a, b]:
                 continue
             fraction = covered / SUBCELL_SAMPLES if covered > 0 else 1.0
@@ -445,214 +470,319 @@ def scm_body_step(body, centre, rotation, velocity, omega, heights, initial_heig
             mu2 += (end ** 3 - start ** 3) / 3.0 * dl
             ml1 += 0.5 * (l_end * l_end - l_start * l_start) * du
             ml2 += (l_end ** 3 - l_start ** 3) / 3.0 * du
+    return (cover, depth, centre_depth, point_u, point_l, rim_slope, rim_facet, touched, m0, mu1, mu2, ml1, ml2,
+            front, rear)
 
-    # pass 2: pressure, shear, forces
+
+@njit
+def _patch_soil(m0, mu1, mu2, ml1, ml2, spacing, soil, model, step_s):
+    """The patch's length along the heading, Bekker's b (the smaller extent, from the patch's second moments:
+    sqrt(12 var) is exactly the side of a rectangle, and a sliver entering at the edge moves it by its own
+    width, not by a grid spacing), the yield modulus k_c/b + k_phi, the elastic modulus (capped at the
+    stiffest the step carries stably), its damping coefficient and the prediction horizon."""
+    length = math.sqrt(max(12.0 * (mu2 / m0 - (mu1 / m0) ** 2), 0.0))
+    breadth = math.sqrt(max(12.0 * (ml2 / m0 - (ml1 / m0) ** 2), 0.0))
+    characteristic = max(min(length, breadth), 1e-3 * spacing)
+    k_eq = soil[S_K_C] / characteristic + soil[S_K_PHI]
+    mass = model[M_MASS]
+    elastic = min(model[M_ELASTIC], mass * (model[M_STIFFNESS_PER_STEP] / step_s) ** 2 / m0)
+    elastic_damping = 2.0 * model[M_DAMPING_RATIO] * math.sqrt(elastic * mass / m0)
+    horizon = model[M_PREDICTION] * step_s
+    return length, characteristic, k_eq, elastic, elastic_damping, horizon
+
+
+@njit
+def _shear_displacement(jx, jy, tx, ty, tz, in_contact, v_forward, spin, rho, body_nw, step_s, node_time_shear):
+    """The node's shear displacement after this step: the slip of the body surface over it (tangential
+    velocity t) accumulated while the node is under the body (see ``shear_displacement``)."""
+    slip_speed = math.sqrt(tx * tx + ty * ty + tz * tz)
+    heading = math.sqrt(tx * tx + ty * ty)
+    moved = heading > 1e-12 and in_contact
+    if moved:
+        travel = 1.0
+        if not node_time_shear:
+            # Wong-Reece: slip per distance the wheel surface travels over the soil, i.e. the
+            # node's arc speed along the rim over the rim's own surface speed
+            arc_speed = abs(v_forward) / body_nw
+            travel = arc_speed / max(abs(spin) * rho, abs(v_forward), 1e-9)
+        step = slip_speed * step_s * travel / heading
+        jx += tx * step
+        jy += ty * step
+    return jx, jy, moved
+
+
+@njit
+def _shear_stress(jx, jy, nxw, nyw, nzw, pressure, soil):
+    """Janosi-Hanamoto shear stress of a node and its unit direction: against the stored shear displacement,
+    in the tangent plane of the normal n."""
+    j_mag = math.sqrt(jx * jx + jy * jy)
+    tau = ux = uy = uz = 0.0
+    if j_mag > 0.0:
+        sx, sy = -jx / j_mag, -jy / j_mag
+        sn = sx * nxw + sy * nyw
+        sx, sy, sz = sx - sn * nxw, sy - sn * nyw, -sn * nzw
+        s_norm = math.sqrt(sx * sx + sy * sy + sz * sz)
+        if s_norm > 0.0:
+            tau = janosi_shear(pressure, j_mag, soil[S_COHESION], soil[S_TAN_PHI], soil[S_SHEAR_K])
+            ux, uy, uz = sx / s_norm, sy / s_norm, sz / s_norm
+    return tau, ux, uy, uz
+
+
+@njit
+def _rim_cell_force(pressure, tau, ux, uy, uz, projected, slope, facet, u, w, rho, body_nu, lateral, rx, ry, rz,
+                    fx, fy, ax, ay, radius, torque):
+    """Force of a rim cell with its exact means (wheel_normal): pressure A p (-slope forward + up); shear
+    A tau (alpha (forward + slope up) + beta facet lateral) for its components along the rim tangent
+    (n_w, -n_u) and the axle. Adds its moment to ``torque``; returns the force and the pressure's forward
+    part."""
+    pf, pz = -pressure * slope * projected, pressure * projected
+    alpha = (ux * fx + uy * fy) * (-w / rho) + uz * (-body_nu)
+    beta = ux * ax + uy * ay
+    sf, sz_, sl = tau * projected * alpha, tau * projected * alpha * slope, tau * projected * beta * facet
+    fx_n, fy_n, fz_n = (pf + sf) * fx + sl * ax, (pf + sf) * fy + sl * ay, pz + sz_
+    # the pressure acts through the centre: its moment arm is the rim point of that slope
+    u_p = radius * slope / math.sqrt(1.0 + slope * slope)
+    w_p = -math.sqrt(radius * radius - u_p * u_p)
+    qx, qy = u_p * fx + lateral * ax, u_p * fy + lateral * ay
+    torque[0] += qy * pz - w_p * pf * fy
+    torque[1] += w_p * pf * fx - qx * pz
+    torque[2] += qx * pf * fy - qy * pf * fx
+    shear_x_w, shear_y_w = sf * fx + sl * ax, sf * fy + sl * ay
+    torque[0] += ry * sz_ - rz * shear_y_w
+    torque[1] += rz * shear_x_w - rx * sz_
+    torque[2] += rx * shear_y_w - ry * shear_x_w
+    return fx_n, fy_n, fz_n, pf
+
+
+@njit
+def _node_forces(body, centre, velocity, omega, fx, fy, ax, ay, spin, v_forward, radius, heights, initial_heights,
+                 plastic, shear_x, shear_y, spacing, step_s, soil, model, k_eq, elastic, elastic_damping, horizon,
+                 cover, depth, centre_depth, point_u, point_l, point_w, rim_w, rim_slope, rim_facet, in_contact,
+                 touched, d_height, d_plastic, d_shear_x, d_shear_y, force, torque, diagnostics):
+    """Pass 2: every loaded node's pressure (plastic flow into ``d_plastic``/``d_height``), shear displacement
+    (into ``d_shear_*``; reset off the patch with shear_history "reset") and force, summed into ``force`` and
+    ``torque`` about the centre; the sinkage into ``diagnostics``. Returns (displaced volume, contact nodes,
+    compaction resistance)."""
+    ni, nj = heights.shape
     cell_area = spacing * spacing
-    characteristic = 0.0
     displaced = 0.0
     contact_nodes = 0
     compaction = 0.0
     terrain_normal = model[M_TERRAIN_NORMAL] > 0.5
     keep_shear = model[M_KEEP_SHEAR] > 0.5
     node_time_shear = model[M_NODE_TIME_SHEAR] > 0.5
-    if m0 > 0.0:
-        # patch extent from its second moments: sqrt(12 var) is exactly the side of a rectangle, and a
-        # sliver entering at the edge moves it by its own width, not by a grid spacing
-        length = math.sqrt(max(12.0 * (mu2 / m0 - (mu1 / m0) ** 2), 0.0))
-        breadth = math.sqrt(max(12.0 * (ml2 / m0 - (ml1 / m0) ** 2), 0.0))
-        characteristic = max(min(length, breadth), 1e-3 * spacing)
-        k_eq = soil[0] / characteristic + soil[1]
-        mass = model[M_MASS]
-        elastic = min(model[M_ELASTIC], mass * (model[M_STIFFNESS_PER_STEP] / step_s) ** 2 / m0)
-        elastic_damping = 2.0 * model[M_DAMPING_RATIO] * math.sqrt(elastic * mass / m0)
-        diagnostics[8] = elastic
-        horizon = model[M_PREDICTION] * step_s
+    for a in range(ni):
+        for b in range(nj):
+            if not touched[a, b]:
+                if not keep_shear and (shear_x[a, b] != 0.0 or shear_y[a, b] != 0.0):
+                    d_shear_x[a, b] = -shear_x[a, b]
+                    d_shear_y[a, b] = -shear_y[a, b]
+                continue
+            contact_nodes += 1
+            u, lateral, w = point_u[a, b], point_l[a, b], point_w[a, b]
+            rx, ry, rz = u * fx + lateral * ax, u * fy + lateral * ay, w
+            vx = velocity[0] + omega[1] * rz - omega[2] * ry
+            vy = velocity[1] + omega[2] * rx - omega[0] * rz
+            vz = velocity[2] + omega[0] * ry - omega[1] * rx
+            rho = math.sqrt(u * u + w * w)
+            if body == BODY_WHEEL and rho > 0.0:
+                body_nu, body_nw = -u / rho, max(-w / rho, _MIN_NORMAL_Z)  # towards the centre
+            else:
+                body_nu, body_nw = 0.0, 1.0
+            # penetration rate of the vertical ray: the surface z_b(u) moves with the centre; the
+            # rim shape does not turn with the wheel (dz_b/du = -n_u/n_w)
+            rate = -velocity[2] - (body_nu / body_nw) * v_forward
+            pressure, increment = node_pressure(depth[a, b], rate, plastic[a, b], k_eq, soil[S_N], elastic,
+                                                elastic_damping, horizon)
+            if depth[a, b] != centre_depth[a, b] and in_contact[a, b]:  # an edge cell: the node flows by its own depth
+                increment = node_pressure(centre_depth[a, b], rate, plastic[a, b], k_eq, soil[S_N], elastic,
+                                          elastic_damping, horizon)[1]
+            if increment > 0.0 and in_contact[a, b]:
+                # the node under the body flows (a sliver ahead of the patch only pushes back)
+                d_plastic[a, b] = increment
+                d_height[a, b] = -increment
+                displaced += increment * cell_area
+            if terrain_normal:
+                nxw, nyw, nzw = _terrain_normal(heights, a, b, spacing)
+                area = cover[a, b] * cell_area  # projected
+            else:
+                nxw, nyw, nzw = body_nu * fx, body_nu * fy, body_nw
+                area = cover[a, b] * cell_area / body_nw  # the true area of the wheel facet
+            # shear displacement: the slip of the body surface over the node, tangential to the surface
+            vn = vx * nxw + vy * nyw + vz * nzw
+            tx, ty, tz = vx - vn * nxw, vy - vn * nyw, vz - vn * nzw
+            jx, jy, moved = _shear_displacement(shear_x[a, b], shear_y[a, b], tx, ty, tz, in_contact[a, b], v_forward,
+                                                spin, rho, body_nw, step_s, node_time_shear)
+            if moved:
+                d_shear_x[a, b] = jx - shear_x[a, b]
+                d_shear_y[a, b] = jy - shear_y[a, b]
+            tau, ux, uy, uz = _shear_stress(jx, jy, nxw, nyw, nzw, pressure, soil)
+            if rim_facet[a, b] > 0.0 and not terrain_normal:
+                fx_n, fy_n, fz_n, pf = _rim_cell_force(pressure, tau, ux, uy, uz, cover[a, b] * cell_area,
+                                                       rim_slope[a, b], rim_facet[a, b], u, w, rho, body_nu, lateral,
+                                                       rx, ry, rz, fx, fy, ax, ay, radius, torque)
+                compaction -= pf
+            else:
+                fx_n = area * (pressure * nxw + tau * ux)
+                fy_n = area * (pressure * nyw + tau * uy)
+                fz_n = area * (pressure * nzw + tau * uz)
+                compaction -= area * pressure * (nxw * fx + nyw * fy)
+                torque[0] += ry * fz_n - rz * fy_n
+                torque[1] += rz * fx_n - rx * fz_n
+                torque[2] += rx * fy_n - ry * fx_n
+            force[0] += fx_n
+            force[1] += fy_n
+            force[2] += fz_n
+            if rim_w[a, b] < 0.0 and in_contact[a, b]:
+                diagnostics[D_SINKAGE] = max(diagnostics[D_SINKAGE], initial_heights[a, b] - (centre[2] + rim_w[a, b]))
+    return displaced, contact_nodes, compaction
+
+
+@njit
+def _bulldoze(in_contact, plastic, heights, bottom, displaced, cell_area, flow_fraction, d_height, d_plastic):
+    """Bulldozing: ``flow_fraction`` of the displaced volume spread evenly over the ring just outside the patch
+    (into ``d_height``; the pile is loose: ``d_plastic`` takes back its nodes' compaction). Returns the volume
+    moved (0: nowhere to go, all compaction)."""
+    ni, nj = heights.shape
+    # the ring: nodes next to the patch, not in contact, never compacted: soil is pushed onto
+    # undisturbed ground (front, sides, and at first the rear), not back into the rut just made
+    ring = np.zeros((ni, nj), dtype=np.bool_)
+    ring_count = 0
+    bulldozed = flow_fraction * displaced
+    for virgin_only in (True, False):  # fall back to any neighbour if no undisturbed one is left
+        # the neighbours of the contact nodes (a pass over the patch, not a stencil over the window)
         for a in range(ni):
             for b in range(nj):
-                i, j = i0 + a, j0 + b
-                if not touched[a, b]:
-                    if not keep_shear and (shear_x[i, j] != 0.0 or shear_y[i, j] != 0.0):
-                        d_shear_x[a, b] = -shear_x[i, j]
-                        d_shear_y[a, b] = -shear_y[i, j]
+                if not in_contact[a, b]:
                     continue
-                contact_nodes += 1
-                u, lateral, w = point_u[a, b], point_l[a, b], point_w[a, b]
-                rx, ry, rz = u * fx + lateral * ax, u * fy + lateral * ay, w
-                vx = velocity[0] + omega[1] * rz - omega[2] * ry
-                vy = velocity[1] + omega[2] * rx - omega[0] * rz
-                vz = velocity[2] + omega[0] * ry - omega[1] * rx
-                rho = math.sqrt(u * u + w * w)
-                if body == BODY_WHEEL and rho > 0.0:
-                    body_nu, body_nw = -u / rho, max(-w / rho, _MIN_NORMAL_Z)  # towards the centre
-                else:
-                    body_nu, body_nw = 0.0, 1.0
-                # penetration rate of the vertical ray: the surface z_b(u) moves with the centre; the
-                # rim shape does not turn with the wheel (dz_b/du = -n_u/n_w)
-                rate = -velocity[2] - (body_nu / body_nw) * v_forward
-                pressure, increment = node_pressure(depth[a, b], rate, plastic[i, j], k_eq, soil[2], elastic,
-                                                    elastic_damping, horizon)
-                if depth[a, b] != centre_depth[a, b] and in_contact[a, b]:  # an edge cell: the node flows by its own depth
-                    increment = node_pressure(centre_depth[a, b], rate, plastic[i, j], k_eq, soil[2], elastic,
-                                              elastic_damping, horizon)[1]
-                if increment > 0.0 and in_contact[a, b]:
-                    # the node under the body flows (a sliver ahead of the patch only pushes back)
-                    d_plastic[a, b] = increment
-                    d_height[a, b] = -increment
-                    displaced += increment * cell_area
-                if terrain_normal:
-                    nxw, nyw, nzw = _terrain_normal(heights, i, j, spacing)
-                    area = cover[a, b] * cell_area  # projected
-                else:
-                    nxw, nyw, nzw = body_nu * fx, body_nu * fy, body_nw
-                    area = cover[a, b] * cell_area / body_nw  # the true area of the wheel facet
-                # shear displacement: the slip of the body surface over the node, tangential to the surface
-                vn = vx * nxw + vy * nyw + vz * nzw
-                tx, ty, tz = vx - vn * nxw, vy - vn * nyw, vz - vn * nzw
-                slip_speed = math.sqrt(tx * tx + ty * ty + tz * tz)
-                heading = math.sqrt(tx * tx + ty * ty)
-                jx, jy = shear_x[i, j], shear_y[i, j]
-                if heading > 1e-12 and in_contact[a, b]:
-                    travel = 1.0
-                    if not node_time_shear:
-                        # Wong-Reece: slip per distance the wheel surface travels over the soil, i.e. the
-                        # node's arc speed along the rim over the rim's own surface speed
-                        arc_speed = abs(v_forward) / body_nw
-                        travel = arc_speed / max(abs(spin) * rho, abs(v_forward), 1e-9)
-                    step = slip_speed * step_s * travel / heading
-                    jx += tx * step
-                    jy += ty * step
-                    d_shear_x[a, b] = jx - shear_x[i, j]
-                    d_shear_y[a, b] = jy - shear_y[i, j]
-                # the shear's unit direction: against the slip, in the tangent plane, with the stored heading
-                j_mag = math.sqrt(jx * jx + jy * jy)
-                tau = ux = uy = uz = 0.0
-                if j_mag > 0.0:
-                    sx, sy = -jx / j_mag, -jy / j_mag
-                    sn = sx * nxw + sy * nyw
-                    sx, sy, sz = sx - sn * nxw, sy - sn * nyw, -sn * nzw
-                    s_norm = math.sqrt(sx * sx + sy * sy + sz * sz)
-                    if s_norm > 0.0:
-                        tau = janosi_shear(pressure, j_mag, soil[3], soil[4], soil[5])
-                        ux, uy, uz = sx / s_norm, sy / s_norm, sz / s_norm
-                if rim_facet[a, b] > 0.0 and not terrain_normal:
-                    # a rim cell with its exact means: pressure A p (-slope forward + up); shear A tau (alpha
-                    # (forward + slope up) + beta facet lateral) for its components along the rim tangent
-                    # (n_w, -n_u) and the axle
-                    projected = cover[a, b] * cell_area
-                    slope, facet = rim_slope[a, b], rim_facet[a, b]
-                    pf, pz = -pressure * slope * projected, pressure * projected
-                    alpha = (ux * fx + uy * fy) * (-w / rho) + uz * (-body_nu)
-                    beta = ux * ax + uy * ay
-                    sf, sz_, sl = tau * projected * alpha, tau * projected * alpha * slope, tau * projected * beta * facet
-                    fx_n, fy_n, fz_n = (pf + sf) * fx + sl * ax, (pf + sf) * fy + sl * ay, pz + sz_
-                    compaction -= pf
-                    # the pressure acts through the centre: its moment arm is the rim point of that slope
-                    u_p = radius * slope / math.sqrt(1.0 + slope * slope)
-                    w_p = -math.sqrt(radius * radius - u_p * u_p)
-                    qx, qy = u_p * fx + lateral * ax, u_p * fy + lateral * ay
-                    torque[0] += qy * pz - w_p * pf * fy
-                    torque[1] += w_p * pf * fx - qx * pz
-                    torque[2] += qx * pf * fy - qy * pf * fx
-                    shear_x_w, shear_y_w = sf * fx + sl * ax, sf * fy + sl * ay
-                    torque[0] += ry * sz_ - rz * shear_y_w
-                    torque[1] += rz * shear_x_w - rx * sz_
-                    torque[2] += rx * shear_y_w - ry * shear_x_w
-                else:
-                    fx_n = area * (pressure * nxw + tau * ux)
-                    fy_n = area * (pressure * nyw + tau * uy)
-                    fz_n = area * (pressure * nzw + tau * uz)
-                    compaction -= area * pressure * (nxw * fx + nyw * fy)
-                    torque[0] += ry * fz_n - rz * fy_n
-                    torque[1] += rz * fx_n - rx * fz_n
-                    torque[2] += rx * fy_n - ry * fx_n
-                force[0] += fx_n
-                force[1] += fy_n
-                force[2] += fz_n
-                if rim_w[a, b] < 0.0 and in_contact[a, b]:
-                    diagnostics[0] = max(diagnostics[0], initial_heights[i, j] - (centre[2] + rim_w[a, b]))
-        diagnostics[9] = max(front - rear, 0.0) if front > rear else length
-        # the patch's front edge (cut to a quarter cell by the sub-samples) on the rim
-        diagnostics[10] = math.asin(min(max(front, 0.0) / radius, 1.0)) if body == BODY_WHEEL and front > rear else 0.0
-
-    # bulldozing: displaced soil to the ring just outside the patch
-    bulldozed = 0.0
-    if model[M_BULLDOZING] > 0.5 and displaced > 0.0:
-        # the ring: nodes next to the patch, not in contact, never compacted: soil is pushed onto
-        # undisturbed ground (front, sides, and at first the rear), not back into the rut just made
-        ring = np.zeros((ni, nj), dtype=np.bool_)
-        ring_count = 0
-        bulldozed = model[M_FLOW_FRACTION] * displaced
-        for virgin_only in (True, False):  # fall back to any neighbour if no undisturbed one is left
-            # the neighbours of the contact nodes (a pass over the patch, not a stencil over the window)
-            for a in range(ni):
-                for b in range(nj):
-                    if not in_contact[a, b]:
-                        continue
-                    for aa in range(max(a - 1, 0), min(a + 2, ni)):
-                        for bb in range(max(b - 1, 0), min(b + 2, nj)):
-                            if ring[aa, bb] or in_contact[aa, bb] or (virgin_only and plastic[i0 + aa, j0 + bb] > 0.0):
-                                continue
-                            ring[aa, bb] = True
-                            ring_count += 1
-            # not onto a node the pile would lift into the body: that soil would be pressed out again
-            # next step, round and round, and the wheel would float on it
-            for _ in range(2):
-                if ring_count == 0:
-                    break
-                lift = bulldozed / (ring_count * cell_area)
-                for a in range(ni):
-                    for b in range(nj):
-                        if ring[a, b] and heights[i0 + a, j0 + b] + d_height[a, b] + lift >= bottom[a, b]:
-                            ring[a, b] = False
-                            ring_count -= 1
-            if ring_count > 0:
+                for aa in range(max(a - 1, 0), min(a + 2, ni)):
+                    for bb in range(max(b - 1, 0), min(b + 2, nj)):
+                        if ring[aa, bb] or in_contact[aa, bb] or (virgin_only and plastic[aa, bb] > 0.0):
+                            continue
+                        ring[aa, bb] = True
+                        ring_count += 1
+        # not onto a node the pile would lift into the body: that soil would be pressed out again
+        # next step, round and round, and the wheel would float on it
+        for _ in range(2):
+            if ring_count == 0:
                 break
-        if ring_count > 0:
             lift = bulldozed / (ring_count * cell_area)
             for a in range(ni):
                 for b in range(nj):
-                    if ring[a, b]:
-                        d_height[a, b] += lift
-                        # the pile is loose soil: a wheel pressing it starts on Bekker's virgin curve again
-                        d_plastic[a, b] -= min(lift, plastic[i0 + a, j0 + b] + d_plastic[a, b])
-        else:
-            bulldozed = 0.0  # nowhere to go: compaction
+                    if ring[a, b] and heights[a, b] + d_height[a, b] + lift >= bottom[a, b]:
+                        ring[a, b] = False
+                        ring_count -= 1
+        if ring_count > 0:
+            break
+    if ring_count == 0:
+        return 0.0
+    lift = bulldozed / (ring_count * cell_area)
+    for a in range(ni):
+        for b in range(nj):
+            if ring[a, b]:
+                d_height[a, b] += lift
+                # the pile is loose soil: a wheel pressing it starts on Bekker's virgin curve again
+                d_plastic[a, b] -= min(lift, plastic[a, b] + d_plastic[a, b])
+    return bulldozed
 
-    # erosion outside the patch, around the patch and this step's changes (plus a reach of margin nodes):
-    # the rest of the window was left within the repose angle by earlier steps
-    sweeps = 0
-    if model[M_EROSION] > 0.5:
-        lo_a, hi_a, lo_b, hi_b = ni, -1, nj, -1
-        for a in range(ni):
-            for b in range(nj):
-                if d_height[a, b] != 0.0 or touched[a, b]:  # changed, or in the patch (nodes leave it at its edges)
-                    lo_a, hi_a, lo_b, hi_b = min(lo_a, a), max(hi_a, a), min(lo_b, b), max(hi_b, b)
-        if hi_a >= 0:
-            reach = int(model[M_MARGIN])
-            a0, a1 = max(lo_a - reach, 0), min(hi_a + reach + 1, ni)
-            b0, b1 = max(lo_b - reach, 0), min(hi_b + reach + 1, nj)
-            local = heights[i0 + a0:i0 + a1, j0 + b0:j0 + b1] + d_height[a0:a1, b0:b1]
-            before = local.copy()
-            sweeps = erode(local, ~in_contact[a0:a1, b0:b1], spacing, soil[6], int(model[M_EROSION_SWEEPS]),
-                           model[M_EROSION_TOLERANCE])
-            d_height[a0:a1, b0:b1] += local - before
 
-    diagnostics[1] = contact_nodes
-    diagnostics[2] = m0
-    diagnostics[3] = characteristic
-    diagnostics[4] = displaced
-    diagnostics[5] = bulldozed
-    diagnostics[6] = sweeps
-    diagnostics[7] = force[2]
-    diagnostics[11] = force[0] * fx + force[1] * fy
-    diagnostics[12] = diagnostics[11] + compaction  # the shear's part of the forward force
-    diagnostics[13] = compaction
-    return force, torque, diagnostics, i0, j0, d_height, d_plastic, d_shear_x, d_shear_y
+@njit
+def _erode_region(heights, d_height, touched, in_contact, spacing, soil, model):
+    """Erosion outside the patch, in the box around the patch and this step's changes plus ``margin_nodes``
+    (the rest of the window was left within the repose angle by earlier steps), into ``d_height``. Returns
+    the sweeps used."""
+    ni, nj = heights.shape
+    lo_a, hi_a, lo_b, hi_b = ni, -1, nj, -1
+    for a in range(ni):
+        for b in range(nj):
+            if d_height[a, b] != 0.0 or touched[a, b]:  # changed, or in the patch (nodes leave it at its edges)
+                lo_a, hi_a, lo_b, hi_b = min(lo_a, a), max(hi_a, a), min(lo_b, b), max(hi_b, b)
+    if hi_a < 0:
+        return 0
+    reach = int(model[M_MARGIN])
+    a0, a1 = max(lo_a - reach, 0), min(hi_a + reach + 1, ni)
+    b0, b1 = max(lo_b - reach, 0), min(hi_b + reach + 1, nj)
+    local = heights[a0:a1, b0:b1] + d_height[a0:a1, b0:b1]
+    before = local.copy()
+    sweeps = erode(local, ~in_contact[a0:a1, b0:b1], spacing, soil[S_TAN_REPOSE], int(model[M_EROSION_SWEEPS]),
+                   model[M_EROSION_TOLERANCE])
+    d_height[a0:a1, b0:b1] += local - before
+    return sweeps
+
+
+@njit
+def scm_body_step(body, centre, rotation, velocity, omega, heights, initial_heights, plastic, shear_x, shear_y, i0, j0,
+                  x_min, y_min, spacing, geometry, soil, model, step_s):
+    """One SCM evaluation for a wheel (body 0) or a flat plate (body 1) on a window of the terrain.
+
+    heights, initial_heights, plastic, shear_x, shear_y: the window's layers, shape (ni, nj); window node
+    (a, b) is grid node (i0 + a, j0 + b) at x_min + (i0 + a) spacing, y_min + (j0 + b) spacing. The window
+    must hold the body's footprint plus ``margin_nodes`` + 1 nodes (footprint_window; the bilinear samples
+    and terrain normals under the body never leave it).
+    geometry: wheel G_* (wheel_geometry); plate [length along the heading, width]. soil: S_* (soil_vector).
+    model: M_* (model_vector).
+    Returns (force, torque, diagnostics, d_height, d_plastic, d_shear_x, d_shear_y): the deltas of the
+    window's layers; diagnostics as DIAGNOSTIC_LAYOUT. Sinkage: the deepest rim point over a node in
+    contact below the undisturbed surface ``initial_heights`` (grousers not counted).
+    """
+    ni, nj = heights.shape
+    d_height = np.zeros((ni, nj))
+    d_plastic = np.zeros((ni, nj))
+    d_shear_x = np.zeros((ni, nj))
+    d_shear_y = np.zeros((ni, nj))
+    force = np.zeros(3)
+    torque = np.zeros(3)
+    diagnostics = np.zeros(N_DIAGNOSTICS)
+    if ni == 0 or nj == 0:
+        return force, torque, diagnostics, d_height, d_plastic, d_shear_x, d_shear_y
+    fx, fy, ax, ay, spin, v_forward = _heading_frame(rotation, velocity, omega)
+    radius, width, grouser_height, corners, u_range, active = _body_outline(body, rotation, fx, fy, geometry, spacing)
+    node_u, node_l, node_depth, on_grouser, bottom, point_w, rim_w, in_contact = _body_bottom(
+        body, centre, fx, fy, ax, ay, radius, width, grouser_height, corners, u_range, active, heights, i0, j0, x_min,
+        y_min, spacing)
+    (cover, depth, centre_depth, point_u, point_l, rim_slope, rim_facet, touched, m0, mu1, mu2, ml1, ml2, front,
+     rear) = _covered_cells(body, centre, fx, fy, radius, width, heights, i0, j0, x_min, y_min, spacing, node_u,
+                            node_l, node_depth, on_grouser, bottom, in_contact, point_w)
+    cell_area = spacing * spacing
+    characteristic = displaced = compaction = 0.0
+    contact_nodes = 0
+    if m0 > 0.0:
+        length, characteristic, k_eq, elastic, elastic_damping, horizon = _patch_soil(m0, mu1, mu2, ml1, ml2, spacing,
+                                                                                      soil, model, step_s)
+        diagnostics[D_ELASTIC_MODULUS] = elastic
+        displaced, contact_nodes, compaction = _node_forces(
+            body, centre, velocity, omega, fx, fy, ax, ay, spin, v_forward, radius, heights, initial_heights, plastic,
+            shear_x, shear_y, spacing, step_s, soil, model, k_eq, elastic, elastic_damping, horizon, cover, depth,
+            centre_depth, point_u, point_l, point_w, rim_w, rim_slope, rim_facet, in_contact, touched, d_height,
+            d_plastic, d_shear_x, d_shear_y, force, torque, diagnostics)
+        diagnostics[D_CONTACT_LENGTH] = max(front - rear, 0.0) if front > rear else length
+        # the patch's front edge (cut to a quarter cell by the sub-samples) on the rim
+        diagnostics[D_ENTRY_ANGLE] = (math.asin(min(max(front, 0.0) / radius, 1.0)) if body == BODY_WHEEL and front > rear
+                                      else 0.0)
+    bulldozed = 0.0
+    if model[M_BULLDOZING] > 0.5 and displaced > 0.0:
+        bulldozed = _bulldoze(in_contact, plastic, heights, bottom, displaced, cell_area, model[M_FLOW_FRACTION],
+                              d_height, d_plastic)
+    sweeps = _erode_region(heights, d_height, touched, in_contact, spacing, soil, model) if model[M_EROSION] > 0.5 else 0
+    diagnostics[D_CONTACT_NODES] = contact_nodes
+    diagnostics[D_CONTACT_AREA] = m0
+    diagnostics[D_CHARACTERISTIC_WIDTH] = characteristic
+    diagnostics[D_DISPLACED_VOLUME] = displaced
+    diagnostics[D_BULLDOZED_VOLUME] = bulldozed
+    diagnostics[D_EROSION_SWEEPS] = sweeps
+    diagnostics[D_WHEEL_LOAD] = force[2]
+    diagnostics[D_DRAWBAR_PULL] = force[0] * fx + force[1] * fy
+    diagnostics[D_SHEAR_THRUST] = diagnostics[D_DRAWBAR_PULL] + compaction  # the shear's part of the forward force
+    diagnostics[D_COMPACTION_RESISTANCE] = compaction
+    return force, torque, diagnostics, d_height, d_plastic, d_shear_x, d_shear_y
 
 
 def soil_vector(soil: SoilParameters) -> np.ndarray:
-    return np.array([soil.k_c_N_per_m_n1, soil.k_phi_N_per_m_n2, soil.n, soil.cohesion_Pa,
-                     math.tan(soil.friction_angle_rad), soil.shear_modulus_K_m, math.tan(soil.repose_angle_rad)])
+    """The packed soil parameters of scm_body_step (indices S_*)."""
+    values = {S_K_C: soil.k_c_N_per_m_n1, S_K_PHI: soil.k_phi_N_per_m_n2, S_N: soil.n, S_COHESION: soil.cohesion_Pa,
+              S_TAN_PHI: math.tan(soil.friction_angle_rad), S_SHEAR_K: soil.shear_modulus_K_m,
+              S_TAN_REPOSE: math.tan(soil.repose_angle_rad)}
+    return np.array([values[k] for k in range(len(values))])
 
 
 def model_vector(params: ScmParameters, effective_mass_kg: float) -> np.ndarray:
@@ -670,56 +800,100 @@ def model_vector(params: ScmParameters, effective_mass_kg: float) -> np.ndarray:
     return np.array([values[k] for k in range(len(values))])
 
 
-def stage_scm_changes(terrain, owner, i0, j0, d_height, d_plastic, d_shear_x, d_shear_y):
-    """Stage one SCM step's changes on the shared terrain (applied at the orchestrator's commit)."""
-    if d_height.size == 0:
-        return
-    terrain.stage_change(owner, "height", i0, j0, d_height)
-    terrain.stage_change(owner, LAYER_PLASTIC, i0, j0, d_plastic)
-    terrain.stage_change(owner, LAYER_SHEAR_X, i0, j0, d_shear_x)
-    terrain.stage_change(owner, LAYER_SHEAR_Y, i0, j0, d_shear_y)
+def wheel_geometry(wheel, params: ScmParameters) -> np.ndarray:
+    """The packed wheel geometry of scm_body_step (indices G_*)."""
+    values = {G_RADIUS: wheel.radius_m, G_WIDTH: wheel.width_m, G_GROUSER_COUNT: float(wheel.grouser_count),
+              G_GROUSER_HEIGHT: wheel.grouser_height_m, G_GROUSER_THICKNESS: params.grouser_thickness_m}
+    return np.array([values[k] for k in range(len(values))])
 
 
-def scm_layers(terrain):
-    """The SCM soil state on the terrain: plastic sinkage (float64), shear displacement (float32 x 2)."""
-    return (terrain.layer(LAYER_PLASTIC), terrain.layer(LAYER_SHEAR_X, np.float32),
-            terrain.layer(LAYER_SHEAR_Y, np.float32))
+# the window an SCM body works on, and the layers it changes (returned as StepResult.terrain_changes)
+SCM_LAYERS = (LayerSpec(HEIGHT_LAYER), LayerSpec(INITIAL_HEIGHT_LAYER), LayerSpec(LAYER_PLASTIC),
+              LayerSpec(LAYER_SHEAR_X, "float32"), LayerSpec(LAYER_SHEAR_Y, "float32"))
+CHANGED_LAYERS = (HEIGHT_LAYER, LAYER_PLASTIC, LAYER_SHEAR_X, LAYER_SHEAR_Y)
+SCM_DIAGNOSTICS = (
+    Diagnostic("slip", "1", "longitudinal slip (omega R - v) / max(omega R, v)"),
+    Diagnostic("sinkage_m", "m", "deepest rim point over a node in contact below the undisturbed surface"),
+    Diagnostic("contact_nodes", "1", "nodes whose cell the body covers (they carry load)"),
+    Diagnostic("contact_area_m2", "m2", "covered projected area of the patch"),
+    Diagnostic("characteristic_width_m", "m", "Bekker's b: the patch's smaller extent, from its second moments"),
+    Diagnostic("displaced_volume_m3", "m3", "soil volume that flowed plastically this step"),
+    Diagnostic("bulldozed_volume_m3", "m3", "part of it moved to the ring around the patch"),
+    Diagnostic("erosion_sweeps", "1", "erosion sweeps used this step"),
+    Diagnostic("wheel_load_N", "N", "vertical force of the soil on the wheel"),
+    Diagnostic("elastic_modulus_Pa_per_m", "Pa/m", "unloading/reloading modulus used this step (after the cap)"),
+    Diagnostic("contact_length_m", "m", "the patch's extent along the heading"),
+    Diagnostic("entry_angle_rad", "rad", "the patch's front edge on the rim, from straight down"),
+    Diagnostic("drawbar_pull_N", "N", "soil force along the heading"),
+    Diagnostic("shear_thrust_N", "N", "the shear's part of the drawbar pull"),
+    Diagnostic("compaction_resistance_N", "N", "the pressure's part of the drawbar pull, resisting"))
+
+
+def scm_info(margin_nodes: int) -> SlaveInfo:
+    """What an SCM slave declares: its window (footprint plus ``margin_nodes`` + 1 nodes), deforming, with soil."""
+    return SlaveInfo(terrain=TERRAIN_WINDOW, window_layers=SCM_LAYERS, window_margin_nodes=margin_nodes + 1,
+                     deforms_terrain=True, uses_soil=True, diagnostics=SCM_DIAGNOSTICS,
+                     stiffness_parameter="elastic_modulus_Pa_per_m")
+
+
+def step_body_on_terrain(terrain, owner, body, centre, rotation, velocity, omega, geometry, soil_values, model,
+                         step_s):
+    """One SCM step of a body outside a slave proxy (the plate-sinkage tests and validation): cuts the body's
+    footprint window as the proxy does, evaluates it and stages its changes on ``terrain`` as ``owner``.
+    Returns (force, torque, diagnostics)."""
+    for spec in SCM_LAYERS[2:]:
+        terrain.layer(spec.name, np.dtype(spec.dtype))
+    if body == BODY_WHEEL:
+        half_length = geometry[G_RADIUS] + geometry[G_GROUSER_HEIGHT]
+    else:
+        half_length = 0.5 * geometry[G_PLATE_LENGTH]
+    nx, ny = terrain.heights.shape
+    i0, i1, j0, j1 = footprint_window(centre[0], centre[1], rotation[0, 1], rotation[1, 1], half_length,
+                                      0.5 * geometry[G_WIDTH], int(model[M_MARGIN]) + 1, terrain.x_min_m,
+                                      terrain.y_min_m, terrain.spacing_m, nx, ny)
+    window = terrain.window(i0, i1, j0, j1, [spec.name for spec in SCM_LAYERS])
+    force, torque, diagnostics, *changes = scm_body_step(
+        body, centre, rotation, velocity, omega, *window.values(), i0, j0, terrain.x_min_m, terrain.y_min_m,
+        terrain.spacing_m, geometry, soil_values, model, step_s)
+    if i1 > i0 and j1 > j0:
+        for layer, delta in zip(CHANGED_LAYERS, changes):
+            terrain.stage_change(owner, layer, i0, j0, delta)
+    return force, torque, diagnostics
 
 
 class ScmSlave(ContactSlave):
-    """SCM contact of one wheel on the shared deformable terrain."""
+    """SCM contact of one wheel on the shared deformable terrain (its footprint window, served by the proxy)."""
 
     Parameters = ScmParameters
-
-    uses_soil = True
-
-    diagnostic_names = ("slip", *DIAGNOSTIC_LAYOUT)
+    info = scm_info(ScmParameters().margin_nodes)  # the class's, with the default margin
 
     def __init__(self, params: ScmParameters | None = None, soil: SoilParameters | None = None):
         self.params = params or ScmParameters()
         self.soil_override = soil
+        self.info = scm_info(self.params.margin_nodes)
 
-    def setup(self, wheel, terrain):
-        super().setup(wheel, terrain)
-        self.soil = self.soil_override or terrain.soil
-        self.plastic, self.shear_x, self.shear_y = scm_layers(terrain)
-        self.geometry = np.array([wheel.radius_m, wheel.width_m, float(wheel.grouser_count), wheel.grouser_height_m,
-                                  self.params.grouser_thickness_m])
+    def setup(self, wheel, soil):
+        super().setup(wheel, soil)
+        self.soil = self.soil_override or soil
+        self.geometry = wheel_geometry(wheel, self.params)
         self.soil_values = soil_vector(self.soil)
         self.model_values = model_vector(self.params, max(wheel.supported_mass_kg, wheel.mass_kg))
-        self.owner = f"scm:{wheel.wheel_id}"
 
-    def do_step(self, t_s, step_s, state):
-        tr = self.terrain
-        force, torque, diag, i0, j0, d_height, d_plastic, d_shear_x, d_shear_y = scm_body_step(
+    def do_step(self, step):
+        state, window = step.state, step.window
+        layers = window.layers
+        force, torque, diag, d_height, d_plastic, d_shear_x, d_shear_y = scm_body_step(
             BODY_WHEEL, state.position_m, state.rotation, state.velocity_m_per_s, state.angular_velocity_rad_per_s,
-            tr.heights, tr.initial_heights, self.plastic, self.shear_x, self.shear_y, tr.x_min_m, tr.y_min_m,
-            tr.spacing_m,
-            self.geometry, self.soil_values, self.model_values, step_s)
-        stage_scm_changes(tr, self.owner, i0, j0, d_height, d_plastic, d_shear_x, d_shear_y)
+            layers[HEIGHT_LAYER], layers[INITIAL_HEIGHT_LAYER], layers[LAYER_PLASTIC], layers[LAYER_SHEAR_X],
+            layers[LAYER_SHEAR_Y], window.i0, window.j0, window.x_min_m, window.y_min_m, window.spacing_m,
+            self.geometry, self.soil_values, self.model_values, step.step_s)
         axle = state.rotation[:, 1]
         spin = float(state.angular_velocity_rad_per_s.dot(axle))
         forward = cross3(axle, _UP)  # np.cross costs ~10 us per call, the compiled one ~1 us
-        slip = slip_ratio(spin, self.wheel.radius_m, float(state.velocity_m_per_s.dot(forward)),
-                          self.params.slip_speed_eps_m_per_s)
-        return StepResult(Wrench(force, torque), {"slip": slip, **dict(zip(DIAGNOSTIC_LAYOUT, diag.tolist()))})
+        diagnostics = np.empty(1 + N_DIAGNOSTICS)
+        diagnostics[0] = slip_ratio(spin, self.wheel.radius_m, float(state.velocity_m_per_s.dot(forward)),
+                                    self.params.slip_speed_eps_m_per_s)
+        diagnostics[1:] = diag
+        return StepResult(Wrench(force, torque), diagnostics,
+                          {HEIGHT_LAYER: d_height, LAYER_PLASTIC: d_plastic, LAYER_SHEAR_X: d_shear_x,
+                           LAYER_SHEAR_Y: d_shear_y})

@@ -99,21 +99,17 @@ def _rel(value, reference):
 def plate_sinkage(soil: SoilParameters, load_N: float, length_m: float, width_m: float, spacing_m=0.01, h=1e-3,
                   end_s=3.0, ramp_s=1.0) -> float:
     """A plate (1 DOF) pressed into fresh SCM soil by a load ramped up over ``ramp_s``, damped by the rig."""
-    from contact_slaves.scm import BODY_PLATE, ScmParameters, model_vector, scm_body_step, scm_layers, soil_vector, \
-        stage_scm_changes
+    from contact_slaves.scm import BODY_PLATE, ScmParameters, model_vector, soil_vector, step_body_on_terrain
     from cosim.terrain import flat_terrain
 
     terrain = flat_terrain((-0.4, 0.4), (-0.3, 0.3), spacing_m, soil=soil)
-    plastic, shear_x, shear_y = scm_layers(terrain)
     mass = load_N / 9.81
     model, soil_values = model_vector(ScmParameters(), mass), soil_vector(soil)
     centre, velocity = np.array([0.5 * spacing_m, 0.5 * spacing_m, 0.0]), 0.0
     for n in range(int(round(end_s / h))):
-        force, _, _, i0, j0, *deltas = scm_body_step(
-            BODY_PLATE, centre, np.eye(3), np.array([0.0, 0.0, velocity]), np.zeros(3), terrain.heights,
-            terrain.initial_heights, plastic, shear_x, shear_y, terrain.x_min_m, terrain.y_min_m, spacing_m,
-            np.array([length_m, width_m]), soil_values, model, h)
-        stage_scm_changes(terrain, "plate", i0, j0, *deltas)
+        force, _, _ = step_body_on_terrain(terrain, "plate", BODY_PLATE, centre, np.eye(3),
+                                           np.array([0.0, 0.0, velocity]), np.zeros(3), np.array([length_m, width_m]),
+                                           soil_values, model, h)
         terrain.commit()
         velocity += (force[2] - load_N * min(1.0, (n + 1) * h / ramp_s) - 100.0 * mass * velocity) / mass * h
         centre[2] += velocity * h
@@ -293,6 +289,7 @@ def held_wheel_compaction(sinkage_m, flow_fraction, spacing_m=0.01, travel_m=0.6
     fixed sinkage and rolled without slip over lunar soil; ``flow_fraction`` None: no bulldozing."""
     from contact_slaves.scm import ScmParameters, ScmSlave
     from cosim.contract import WheelSpec, WheelState
+    from cosim.slave import SlaveProxy
     from cosim.terrain import flat_terrain
 
     soil = dataclasses.replace(soil_presets()["lunar_nominal_bekker"], friction_angle_deg=LRV["phi_deg"],
@@ -300,9 +297,11 @@ def held_wheel_compaction(sinkage_m, flow_fraction, spacing_m=0.01, travel_m=0.6
     radius = LRV["radius_m"]
     terrain = flat_terrain((0.0, travel_m + 1.3), (-0.3, 0.3), spacing_m, soil=soil)
     params = ScmParameters(bulldozing=flow_fraction is not None, bulldozing_flow_fraction=flow_fraction or 0.0)
-    slave = ScmSlave(params)
-    slave.setup(WheelSpec("lrv", radius, LRV["width_m"], 5.0, 0, 0.0, supported_mass_kg=160.0,
+    proxy = SlaveProxy("lrv", ScmSlave(params))
+    proxy.setup(WheelSpec("lrv", radius, LRV["width_m"], 5.0, 0, 0.0, supported_mass_kg=160.0,
                           gravity_m_per_s2=1.62), terrain)
+    proxy.start(0.0)
+    compaction = proxy.diagnostic_names.index("compaction_resistance_N")
     speed, n_steps, values = omega * radius, int(travel_m / (omega * radius) / h), []
     for k in range(n_steps):
         t = k * h
@@ -310,10 +309,10 @@ def held_wheel_compaction(sinkage_m, flow_fraction, spacing_m=0.01, travel_m=0.6
         state = WheelState("lrv", t, np.array([0.5 + speed * t, 0.0, radius - sinkage_m]),
                            np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]), np.array([speed, 0.0, 0.0]),
                            np.array([0.0, omega, 0.0]))
-        result = slave.do_step(t, h, state)
+        result = proxy.do_step(t, h, state)
         terrain.commit()
         if k >= n_steps // 2:
-            values.append(result.diagnostics["compaction_resistance_N"])
+            values.append(result.diagnostics[compaction])
     return float(np.mean(values))
 
 

@@ -5,11 +5,13 @@ import math
 import numpy as np
 import pytest
 
-from contact_slaves.scm import (BODY_PLATE, ScmParameters, ScmSlave, erode, model_vector, node_pressure,
-                                scm_body_step, scm_layers, soil_vector, stage_scm_changes)
+from contact_slaves.scm import (BODY_PLATE, BODY_WHEEL, DIAGNOSTIC_LAYOUT, LAYER_PLASTIC, LAYER_SHEAR_X,
+                                LAYER_SHEAR_Y, ScmParameters, ScmSlave, erode, model_vector, node_pressure,
+                                scm_body_step, soil_vector, step_body_on_terrain, wheel_geometry)
 from cosim_app.config import soil_presets
-from cosim.contract import WheelSpec, WheelState
-from cosim.terrain import flat_terrain
+from cosim.contract import TERRAIN_WINDOW, WheelSpec, WheelState, units_from_name
+from cosim.slave import SlaveProxy
+from cosim.terrain import contact_plane, flat_terrain, footprint_window, plane_sinkage
 
 from conftest import example, flat_rover
 
@@ -27,18 +29,15 @@ def settle_plate(load_N, length_m, width_m, soil, params=ScmParameters(), spacin
     test: the plastic soil keeps any overshoot of a moving mass; the rig's dashpot carries nothing at
     rest, so the settled plate carries W on the soil alone)."""
     terrain = flat_terrain((-0.4, 0.4), (-0.3, 0.3), spacing, soil=soil)
-    plastic, shear_x, shear_y = scm_layers(terrain)
     mass = load_N / g
     model = model_vector(params, mass)
     centre = np.array([0.5 * spacing, 0.5 * spacing, 0.0])  # on a cell centre: exactly L/dx x W/dx nodes below
     velocity = 0.0
     geometry = np.array([length_m, width_m])
     for n in range(int(round(end_s / h))):
-        force, _, diag, i0, j0, *deltas = scm_body_step(
-            BODY_PLATE, centre, np.eye(3), np.array([0.0, 0.0, velocity]), np.zeros(3), terrain.heights,
-            terrain.initial_heights, plastic, shear_x, shear_y, terrain.x_min_m, terrain.y_min_m, spacing, geometry,
-            soil_vector(soil), model, h)
-        stage_scm_changes(terrain, "plate", i0, j0, *deltas)
+        force, _, diag = step_body_on_terrain(terrain, "plate", BODY_PLATE, centre, np.eye(3),
+                                              np.array([0.0, 0.0, velocity]), np.zeros(3), geometry, soil_vector(soil),
+                                              model, h)
         terrain.commit()
         load = load_N * min(1.0, (n + 1) * h / ramp_s)
         velocity += (force[2] - load - RIG_DAMPING_PER_KG * mass * velocity) / mass * h
@@ -173,6 +172,11 @@ def test_terrain_outputs_are_written(scm_pass):
         assert column in pd_columns(out)
 
 
+def wheel_plane(x, y, z, heights, x_min, y_min, spacing):
+    """The contact plane the proxy serves a single-point tier under a straight 0.125 m x 0.125 m wheel."""
+    return contact_plane(x, y, z, 0.0, 1.0, 0.0, 0.125, 0.125, heights, x_min, y_min, spacing)
+
+
 def pd_columns(out):
     import pandas as pd
     return set(pd.read_csv(out / "timeseries.csv", nrows=1).columns)
@@ -189,8 +193,9 @@ def test_results_do_not_depend_on_the_order_slaves_step():
         terrain = flat_terrain((0.0, 2.0), (-0.2, 0.2), 0.01, soil=SOILS["paper_table1"])
         slaves = {}
         for wid in ("front", "rear"):
-            slave = ScmSlave()
+            slave = SlaveProxy(wid, ScmSlave())
             slave.setup(WheelSpec(wid, 0.125, 0.125, 2.0, 12, 0.01, 25.0, 1.62), terrain)
+            slave.start(0.0)
             slaves[wid] = slave
         # close enough that their windows overlap, so the commit order would matter if it were not fixed
         states = {"front": wheel_state("front", 1.0, 0.11), "rear": wheel_state("rear", 0.80, 0.112)}
@@ -228,23 +233,19 @@ def test_static_scm_wheel_reproduces_single_point_bekker():
     from scipy.optimize import brentq
 
     from contact_slaves.bekker import wheel_arc_forces
-    from contact_slaves.scm import BODY_WHEEL
 
     params = ScmParameters(bulldozing=False, erosion=False)
     for soil_id, load in (("paper_table1", 40.0), ("lunar_nominal_bekker", 200.0), ("wong_dry_sand_LLL", 300.0)):
         soil = SOILS[soil_id]
         terrain = flat_terrain((-0.4, 0.4), (-0.2, 0.2), 0.005, soil=soil)
-        plastic, shear_x, shear_y = scm_layers(terrain)
         geometry = np.array([0.125, 0.125, 0.0, 0.0, 0.0])
         mass, h = 25.0, 1e-3
         centre, velocity = np.array([0.0025, 0.0025, 0.125]), 0.0
         model = model_vector(params, mass)
         for n in range(3500):
-            force, _, diag, i0, j0, *deltas = scm_body_step(
-                BODY_WHEEL, centre, np.eye(3), np.array([0.0, 0.0, velocity]), np.zeros(3), terrain.heights,
-                terrain.initial_heights, plastic, shear_x, shear_y, terrain.x_min_m, terrain.y_min_m, 0.005,
-                geometry, soil_vector(soil), model, h)
-            stage_scm_changes(terrain, "wheel", i0, j0, *deltas)
+            force, _, diag = step_body_on_terrain(terrain, "wheel", BODY_WHEEL, centre, np.eye(3),
+                                                  np.array([0.0, 0.0, velocity]), np.zeros(3), geometry,
+                                                  soil_vector(soil), model, h)
             terrain.commit()
             velocity += (force[2] - load * min(1.0, (n + 1) / 1500) - RIG_DAMPING_N_S_PER_M * velocity) / mass * h
             centre[2] += velocity * h
@@ -271,14 +272,12 @@ def test_scm_coupling_is_stable_at_one_millisecond(run_in):
 
 def test_single_point_contact_finds_the_bottom_of_a_rut():
     """A Bekker wheel over a rut (made here by hand) measures its sinkage from the rut bottom."""
-    from contact_slaves.geometry import wheel_contact
-
     terrain = flat_terrain((0.0, 2.0), (-0.2, 0.2), 0.01)
     ys = terrain.y_min_m + 0.01 * np.arange(terrain.shape[1])
     terrain.heights[:, np.abs(ys) <= 0.07] = -0.015  # a 15 mm deep rut a little wider than the wheel
-    sinkage, nx, ny, nz, px, py, pz, points = wheel_contact(1.0, 0.0, 0.125 - 0.015 - 0.01, 0.0, 1.0, 0.0, 0.125,
-                                                            0.125, terrain.heights, 0.0, -0.2, 0.01)
-    assert pz == pytest.approx(-0.015) and sinkage == pytest.approx(0.01)
+    plane = wheel_plane(1.0, 0.0, 0.125 - 0.015 - 0.01, terrain.heights, 0.0, -0.2, 0.01)
+    assert plane[2] == pytest.approx(-0.015) and plane_sinkage(1.0, 0.0, 0.125 - 0.015 - 0.01, 0.0, 1.0, 0.0, 0.125,
+                                                               plane) == pytest.approx(0.01)
 
 
 def test_bekker_wheel_behind_scm_uses_the_deformed_surface(tmp_path):
@@ -286,7 +285,6 @@ def test_bekker_wheel_behind_scm_uses_the_deformed_surface(tmp_path):
 
     Without bulldozing the SCM rut is a clean depression (with it, side piles inside the rear wheel's
     width can balance the rut in the averaged contact plane: the lift the seed paper describes)."""
-    from contact_slaves.geometry import wheel_contact
     from conftest import run
 
     data = example("scm_bekker.yaml")
@@ -297,12 +295,90 @@ def test_bekker_wheel_behind_scm_uses_the_deformed_surface(tmp_path):
     end = np.load(tmp_path / "terrain_end.npz")
     last = frame.iloc[-1]
 
-    def replay(heights):
-        return wheel_contact(last["rear.x_m"], last["rear.y_m"], last["rear.z_m"], 0.0, 1.0, 0.0, 0.125, 0.125,
-                             heights, float(end["x_min_m"]), float(end["y_min_m"]), 0.01)
+    def replay(heights):  # (sinkage, plane)
+        centre = (last["rear.x_m"], last["rear.y_m"], last["rear.z_m"])
+        plane = wheel_plane(*centre, heights, float(end["x_min_m"]), float(end["y_min_m"]), 0.01)
+        return plane_sinkage(*centre, 0.0, 1.0, 0.0, 0.125, plane), plane
 
-    deformed, undisturbed = replay(end["heights_m"]), replay(end["initial_heights_m"])
-    assert deformed[0] == pytest.approx(last["rear.sinkage_m"], abs=1.5e-3)  # what the slave saw
-    assert deformed[6] < -2e-3  # the contact plane lies in the rut, below the undisturbed z = 0
-    assert undisturbed[0] - deformed[0] > 2e-3  # measured from the flat soil the sinkage would be larger
+    (deformed, plane), (undisturbed, _) = replay(end["heights_m"]), replay(end["initial_heights_m"])
+    assert deformed == pytest.approx(last["rear.sinkage_m"], abs=1.5e-3)  # what the slave saw
+    assert plane[2] < -2e-3  # the contact plane lies in the rut, below the undisturbed z = 0
+    assert undisturbed - deformed > 2e-3  # measured from the flat soil the sinkage would be larger
     assert np.abs(end["heights_m"] - end["initial_heights_m"]).max() > 5e-3
+
+
+def test_scm_slave_declares_a_deforming_window_with_the_margin_of_its_parameters():
+    info = ScmSlave(ScmParameters(margin_nodes=3)).info
+    assert info.terrain == TERRAIN_WINDOW and info.deforms_terrain and info.uses_soil
+    assert info.window_margin_nodes == 4  # the parameters' margin plus the node the bilinear samples need
+    assert [(spec.name, spec.dtype) for spec in info.window_layers] == [
+        ("height", "float64"), ("initial_height", "float64"), (LAYER_PLASTIC, "float64"), (LAYER_SHEAR_X, "float32"),
+        (LAYER_SHEAR_Y, "float32")]
+    assert info.diagnostic_names == ("slip", *DIAGNOSTIC_LAYOUT)
+    assert all(d.unit == units_from_name(d.name)[0] for d in info.diagnostics)
+    assert info.stiffness_parameter in ScmParameters.__dataclass_fields__
+    assert ScmSlave.Parameters is ScmParameters and ScmSlave().info.window_margin_nodes == 7
+
+
+def test_proxy_serves_the_footprint_window_and_stages_the_returned_changes():
+    """Heading +x, centre (1.003, 0): reach 0.125 + 0.01 m forward, 0.0625 m aside, margin 6 + 1 nodes;
+    on a 1 cm grid from (0, -0.2): nodes i 79..121, j 6..34."""
+    terrain = flat_terrain((0.0, 2.0), (-0.2, 0.2), 0.01, soil=SOILS["paper_table1"])
+    proxy = SlaveProxy("w", ScmSlave())
+    proxy.setup(WheelSpec("w", 0.125, 0.125, 2.0, 12, 0.01, 25.0, 1.62), terrain)
+    proxy.start(0.0)
+    state = WheelState("w", 0.0, np.array([1.003, 0.0, 0.11]), np.eye(3), np.array([0.1, 0.0, 0.0]),
+                       np.array([0.0, 1.0, 0.0]))
+    result = proxy.do_step(0.0, 1e-3, state)
+    assert set(result.terrain_changes) == {"height", LAYER_PLASTIC, LAYER_SHEAR_X, LAYER_SHEAR_Y}
+    assert all(delta.shape == (43, 29) for delta in result.terrain_changes.values())
+    assert result.diagnostics.shape == (1 + len(DIAGNOSTIC_LAYOUT),)
+    assert result.diagnostics[0] == pytest.approx((0.125 - 0.1) / 0.125)  # slip first
+    assert result.diagnostics[1 + DIAGNOSTIC_LAYOUT.index("wheel_load_N")] == result.wrench.force_N[2] > 0.0
+    terrain.commit()
+    for layer, delta in result.terrain_changes.items():
+        changed = np.zeros(terrain.heights.shape)
+        changed[79:122, 6:35] = delta
+        np.testing.assert_array_equal(terrain.layers[layer] - (terrain.initial_heights if layer == "height" else 0.0),
+                                      changed.astype(terrain.layers[layer].dtype))
+    assert np.abs(result.terrain_changes["height"]).max() > 1e-3
+
+
+@pytest.mark.parametrize("normal_direction", ["wheel_normal", "terrain_normal"])
+def test_footprint_window_holds_everything_the_kernel_samples(normal_direction):
+    """On rough, partly compacted soil, a yawed wheel with grousers gives bit-identical forces, diagnostics
+    and changes on its footprint window and on a window three nodes larger on every side: the bilinear
+    sub-samples, the patch-edge test and the terrain normals never reach past the window's edge (with a
+    margin of 0 + 0 nodes this case differs; bulldozing and erosion, which spread by design, are off)."""
+    rng = np.random.default_rng(3)
+    spacing, margin = 0.01, 0
+    terrain = flat_terrain((0.0, 1.0), (-0.4, 0.4), spacing, soil=SOILS["paper_table1"])
+    terrain.heights += rng.uniform(-0.004, 0.004, terrain.heights.shape)
+    layers = {"initial_height": terrain.initial_heights, "height": terrain.heights,
+              LAYER_PLASTIC: rng.uniform(0.0, 0.002, terrain.heights.shape),
+              LAYER_SHEAR_X: rng.uniform(-0.01, 0.01, terrain.heights.shape).astype(np.float32),
+              LAYER_SHEAR_Y: rng.uniform(-0.01, 0.01, terrain.heights.shape).astype(np.float32)}
+    params = ScmParameters(bulldozing=False, erosion=False, margin_nodes=margin, normal_direction=normal_direction)
+    wheel = WheelSpec("w", 0.125, 0.125, 2.0, 12, 0.01, 25.0, 1.62)
+    yaw = math.radians(30.0)
+    rotation = np.array([[math.cos(yaw), -math.sin(yaw), 0.0], [math.sin(yaw), math.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
+    centre = np.array([0.5, 0.0, 0.112])
+    velocity, omega = np.array([0.08, 0.05, -0.01]), 0.9 * rotation[:, 1]
+    nx, ny = terrain.heights.shape
+    i0, i1, j0, j1 = footprint_window(centre[0], centre[1], rotation[0, 1], rotation[1, 1], 0.135, 0.0625, margin + 1,
+                                      0.0, -0.4, spacing, nx, ny)
+
+    def step(pad):
+        a0, b0 = i0 - pad, j0 - pad
+        window = [np.ascontiguousarray(layers[name][a0:i1 + pad, b0:j1 + pad])
+                  for name in ("height", "initial_height", LAYER_PLASTIC, LAYER_SHEAR_X, LAYER_SHEAR_Y)]
+        return scm_body_step(BODY_WHEEL, centre, rotation, velocity, omega, *window, a0, b0, 0.0, -0.4, spacing,
+                             wheel_geometry(wheel, params), soil_vector(terrain.soil), model_vector(params, 25.0), 1e-3)
+
+    exact, padded = step(0), step(3)
+    for a, b in zip(exact[:3], padded[:3]):
+        np.testing.assert_array_equal(a, b)
+    assert exact[2][DIAGNOSTIC_LAYOUT.index("contact_nodes")] > 50
+    for a, b in zip(exact[3:], padded[3:]):
+        np.testing.assert_array_equal(a, b[3:-3, 3:-3])
+        assert not b[:3].any() and not b[-3:].any() and not b[:, :3].any() and not b[:, -3:].any()
