@@ -7,9 +7,10 @@ Modelica MultiBody style interface as the C FMUs in fmus/: inputs ``frame_a.r_0[
 cut force and torque ``frame_a.f[3]``, ``frame_a.t[3]`` resolved in frame_a (minus the wrench on the
 wheel) and the slave's diagnostics; parameters: the wheel (``wheel.*``), the soil (``soil.*``) and the
 tier's numeric parameters; every variable carries a description and its unit (parameters' from the
-SI suffix of their names). The contact plane is handed to the slave as a small planar height field,
-on which its own contact detection is exact. The FMU needs a Python with this project's dependencies
-(numpy, numba, scipy); its own sources travel inside the FMU.
+SI suffix of their names). Every doStep hands the slave a contract v2 StepInput: the wheel state and the
+ContactPlane of the inputs (the terrain's height under the centre is the plane's; the rim is in contact
+where its lowest point is below the plane), as the slave proxy serves a native plane tier. The FMU needs a
+Python with this project's dependencies (numpy, numba, scipy); its own sources travel inside the FMU.
 
 Usage: ``cosim export-fmu penalty --out DIR`` (also ``bekker``, ``rigid``).
 """
@@ -32,9 +33,9 @@ import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 
 from {slave_module} import {slave_class} as SLAVE_CLASS
-from cosim.contract import WheelSpec, WheelState
+from cosim.contract import PLANE_SIZE, ContactPlane, StepInput, WheelSpec, WheelState
 from cosim.fmu import units_from_name
-from cosim.terrain import HeightField, SoilParameters
+from cosim.terrain import SoilParameters, plane_sinkage
 
 TIER = "{tier}"
 
@@ -56,12 +57,15 @@ START = [0, 0, 0.125, 1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0
 WHEEL = {wheel}
 
 
-def planar_patch(point, normal, soil, half_size=1.0):
-    """A 3 x 3 height field through ``point`` with ``normal``: bilinear interpolation of a plane is the plane."""
-    xs = point[0] + half_size * np.array([-1.0, 0.0, 1.0])
-    ys = point[1] + half_size * np.array([-1.0, 0.0, 1.0])
-    heights = point[2] - (normal[0] * (xs[:, None] - point[0]) + normal[1] * (ys[None, :] - point[1])) / normal[2]
-    return HeightField(xs[0], ys[0], half_size, heights, soil)
+def plane_of_inputs(point, normal, centre, axle, radius_m):
+    """The ContactPlane of the terrain inputs: the plane, its height under the centre, 1 rim point in contact
+    if the rim reaches below the plane (else 0)."""
+    values = np.empty(PLANE_SIZE)
+    values[0:3], values[3:6] = point, normal
+    values[6] = point[2] - (normal[0] * (centre[0] - point[0]) + normal[1] * (centre[1] - point[1])) / normal[2]
+    in_contact = plane_sinkage(centre[0], centre[1], centre[2], axle[0], axle[1], axle[2], radius_m, values) > 0.0
+    values[7] = 1.0 if in_contact else 0.0
+    return ContactPlane(values)
 
 
 class {class_name}(Fmi2Slave):
@@ -80,7 +84,7 @@ class {class_name}(Fmi2Slave):
         defaults = params_cls()
         self.params = {{f.name: float(getattr(defaults, f.name)) for f in dataclasses.fields(params_cls)
                        if isinstance(getattr(defaults, f.name), (int, float))}}
-        self.diagnostic_names = list(slave_cls.diagnostic_names)
+        self.diagnostic_names = list(slave_cls.info.diagnostic_names)
         self.diagnostics = [0.0] * len(self.diagnostic_names)
         self.units = {{}}  # variable name -> unit, written into the modelDescription by to_xml
         for i, (name, unit, text) in enumerate(INPUTS):
@@ -130,9 +134,7 @@ class {class_name}(Fmi2Slave):
         w = self.wheel
         self.spec = WheelSpec("exported", w["radius_m"], w["width_m"], w["mass_kg"], int(w["grouser_count"]),
                               w["grouser_height_m"], w["supported_mass_kg"], w["gravity_m_per_s2"])
-        self.soil_parameters = dataclasses.replace(SoilParameters(), **self.soil)
-        u = self.u
-        self.slave.setup(self.spec, planar_patch(u[18:21], u[21:24], self.soil_parameters))
+        self.slave.setup(self.spec, dataclasses.replace(SoilParameters(), **self.soil))
         self.slave.start(t0)
 
     def do_step(self, current_time, step_size):
@@ -142,10 +144,10 @@ class {class_name}(Fmi2Slave):
         transform = u[3:12].reshape(3, 3)  # world -> frame_a
         rotation = transform.T
         state = WheelState("exported", current_time, u[0:3].copy(), rotation, u[12:15].copy(), rotation @ u[15:18])
-        self.slave.terrain = planar_patch(u[18:21], u[21:24], self.soil_parameters)
-        result = self.slave.do_step(current_time, step_size, state)
+        plane = plane_of_inputs(u[18:21], u[21:24], state.position_m, rotation[:, 1], self.spec.radius_m)
+        result = self.slave.do_step(StepInput(current_time, step_size, state, plane))
         self.y = list(-(transform @ result.wrench.force_N)) + list(-(transform @ result.wrench.torque_Nm))
-        self.diagnostics = [float(result.diagnostics.get(n, 0.0)) for n in self.diagnostic_names]
+        self.diagnostics = result.diagnostics.tolist()  # in the order of the slave's info.diagnostics
         return True
 '''
 

@@ -221,13 +221,14 @@ def test_bekker_fmi3_fmu_reproduces_the_native_slave(fmus, tmp_path):
 @pytest.mark.parametrize("tier", ["penalty", "bekker"])
 def test_exported_fmu_runs_in_fmpy_alone_and_matches_the_native_slave(tier, tmp_path):
     """Export a native slave with pythonfmu; drive the FMU with fmpy only (no orchestrator) on a 20 deg
-    ramp and compare with the native slave on the same ramp."""
+    ramp and compare its wrench and diagnostics with the native slave's on the same ramp (served by its proxy)."""
     pytest.importorskip("pythonfmu")
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
     from cosim_app.registry import slave_class
     from cosim.contract import WheelSpec, WheelState
+    from cosim.slave import SlaveProxy
     from cosim_app.fmu_export import export_fmu
     from cosim.terrain import ramp_terrain
 
@@ -246,7 +247,7 @@ def test_exported_fmu_runs_in_fmpy_alone_and_matches_the_native_slave(tier, tmp_
     spec = WheelSpec("native", 0.125, 0.125, 2.0, 12, 0.01, 25.0, 1.62)
     slave_cls = slave_class(tier, "tier")
     params_cls = slave_cls.Parameters
-    native = slave_cls(params_cls())
+    native = SlaveProxy("native", slave_cls(params_cls()))
     native.setup(spec, terrain)
     native.start(0.0)
     inputs = [refs[n] for n in (["frame_a.r_0[%d]" % (i + 1) for i in range(3)]
@@ -255,6 +256,7 @@ def test_exported_fmu_runs_in_fmpy_alone_and_matches_the_native_slave(tier, tmp_
                                 + ["terrain.point[%d]" % (i + 1) for i in range(3)]
                                 + ["terrain.normal[%d]" % (i + 1) for i in range(3)])]
     outputs = [refs[n] for n in ["frame_a.f[%d]" % (i + 1) for i in range(3)] + ["frame_a.t[%d]" % (i + 1) for i in range(3)]]
+    diagnostics = [refs["diagnostics." + name] for name in native.diagnostic_names]
     compared = 0
     for n, x in enumerate(np.linspace(1.5, 2.5, 40)):
         depth = 0.002 + 0.02 * (n % 7) / 7  # rim below the slope, along its normal
@@ -264,7 +266,8 @@ def test_exported_fmu_runs_in_fmpy_alone_and_matches_the_native_slave(tier, tmp_
         rotation = np.array([[math.cos(spin), 0.0, math.sin(spin)], [0.0, 1.0, 0.0], [-math.sin(spin), 0.0, math.cos(spin)]])
         velocity, omega = np.array([0.1, 0.002 * (n % 3), -0.01]), np.array([0.0, 0.9, 0.0])
         state = WheelState("native", n * 1e-3, centre, rotation, velocity, omega)
-        expected = native.do_step(n * 1e-3, 1e-3, state).wrench.to_array()
+        result = native.do_step(n * 1e-3, 1e-3, state)
+        expected = result.wrench.to_array()
         plane_point = [x, 0.0, surface]
         normal = [-math.sin(angle), 0.0, math.cos(angle)]
         values = [*centre, *rotation.T.reshape(9), *velocity, *(rotation.T @ omega), *plane_point, *normal]
@@ -273,6 +276,7 @@ def test_exported_fmu_runs_in_fmpy_alone_and_matches_the_native_slave(tier, tmp_
         cut = np.array(fmu.getReal(outputs))
         on_wheel = np.concatenate([-(rotation @ cut[:3]), -(rotation @ cut[3:])])
         np.testing.assert_allclose(on_wheel, expected, rtol=1e-9, atol=1e-9 * max(1.0, np.abs(expected).max()))
+        np.testing.assert_allclose(fmu.getReal(diagnostics), result.diagnostics, rtol=1e-9, atol=1e-12)
         compared += np.abs(expected).max() > 1.0
     fmu.terminate()
     fmu.freeInstance()

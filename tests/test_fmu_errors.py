@@ -131,7 +131,7 @@ def started_slave(data, wheel_id="front"):
 
     scenario = parse(data)
     slave = FmuSlave(scenario.wheels[0].contact.params)
-    slave.setup(WheelSpec(wheel_id, 0.125, 0.125, 2.0, 12, 0.01, 25.0, 1.62), build_terrain(scenario.terrain))
+    slave.setup(WheelSpec(wheel_id, 0.125, 0.125, 2.0, 12, 0.01, 25.0, 1.62), build_terrain(scenario.terrain).soil)
     slave.start(0.0)
     return slave
 
