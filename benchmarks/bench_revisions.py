@@ -8,8 +8,10 @@ For each case (the MBS floor, Bekker-Bekker, SCM-Bekker, SCM-SCM, penalty, the F
 machine noise hits both alike), a fresh ``python -c`` in that tree (cwd and PYTHONPATH) that builds the example
 through the tree's own Python API and reports the CPU time per macro step of the stepping only: a short warm-up
 run first in the same process (numba compilation or cache loading, first contact), then the timed run from its
-step 100 to its last step. Prints and (``--json``) writes the medians, their spread (min-max), the ratio
-current / baseline and a verdict against the 5 % bound, with the machine and both revisions.
+step 100 to its last step. Prints and (``--json``) writes the medians, their spread (min-max), the ratio of
+the medians current / baseline with a verdict against the 5 % bound, the ratios of the runs made back to back
+(their median and spread: a shared machine's load drifts, and these pairs see nearly the same load), the
+machine and both revisions.
 The baseline is a temporary ``git worktree add --detach`` of REV (removed afterwards, also after an error or
 Ctrl-C) unless ``--baseline-dir`` names a checkout to use as it is. A case that fails in a tree is reported
 with its one-line error. The FMU case needs fmus/build/bekker_contact.fmu in each tree: built there with the
@@ -182,7 +184,7 @@ def describe(root: Path) -> str:
         line = git(root, "log", "-1", "--format=%h %s")
         dirty = git(root, "status", "--porcelain", "--untracked-files=no")
     except (OSError, subprocess.CalledProcessError) as exc:
-        return f"unknown revision ({exc})"
+        return f"unknown revision (git: {type(exc).__name__})"
     line = line if len(line) <= 72 else line[:69] + "..."
     return line + (" + uncommitted changes" if dirty else "")
 
@@ -272,7 +274,16 @@ def verdict(base: dict | None, current: dict | None, failures: list[str]) -> tup
     return ratio, (OK if ratio <= BOUND else ">5 % slower")
 
 
-def report(trees: list[Tree], cases: list[Case], args) -> dict:
+def paired_ratios(base_runs: list[float] | None, current_runs: list[float] | None) -> dict | None:
+    """current / baseline of the runs made back to back in each repeat: the machine's load drifts over a
+    run, so these ratios scatter less than the runs themselves."""
+    ratios = [c / b for b, c in zip(base_runs or [], current_runs or [])]
+    if not ratios:
+        return None
+    return {"median": statistics.median(ratios), "min": min(ratios), "max": max(ratios), "runs": ratios}
+
+
+def report(trees: list[Tree], cases: list[Case], args, load_at_start) -> dict:
     baseline, current = trees
     rows = []
     for case in cases:
@@ -280,9 +291,12 @@ def report(trees: list[Tree], cases: list[Case], args) -> dict:
         failures = [t.failures[case.name] for t in trees if case.name in t.failures]
         ratio, word = verdict(base, cur, failures)
         rows.append({"case": case.name, "example": case.example, "baseline": base, "current": cur,
-                     "ratio": ratio, "verdict": word, "notes": [t.notes[case.name] for t in trees
+                     "ratio": ratio, "paired_ratio": paired_ratios(baseline.runs.get(case.name),
+                                                                   current.runs.get(case.name)),
+                     "verdict": word, "notes": [t.notes[case.name] for t in trees
                                                                  if case.name in t.notes]})
-    return {"machine": machine(), "baseline": {"root": str(baseline.root), "revision": baseline.revision},
+    return {"machine": machine(), "load_average_1_5_15_min": {"start": load_at_start, "end": load_average()},
+            "baseline": {"root": str(baseline.root), "revision": baseline.revision},
             "current": {"root": str(current.root), "revision": current.revision},
             "end_time_s": args.end_time, "warm_up_s": args.warm_up, "skip_steps": args.skip_steps,
             "repeats": args.repeats, "bound": BOUND, "cases": rows}
@@ -297,25 +311,36 @@ def machine() -> dict:
                 break
     except OSError:
         pass
-    load = os.getloadavg() if hasattr(os, "getloadavg") else None
     return {"cpu": model, "cores": os.cpu_count(), "platform": platform.platform(),
-            "python": platform.python_version(), "load_average_1_5_15_min": load}
+            "python": platform.python_version()}
+
+
+def load_average() -> list[float] | None:
+    return list(os.getloadavg()) if hasattr(os, "getloadavg") else None
 
 
 def print_table(result: dict) -> None:
     m = result["machine"]
-    print(f"machine: {m['cpu']}, {m['cores']} cores, {m['platform']}, Python {m['python']}")
+    load = result["load_average_1_5_15_min"]
+    print(f"machine: {m['cpu']}, {m['cores']} cores, {m['platform']}, Python {m['python']}"
+          + (f"; load average (1 min) {load['start'][0]:.1f} at the start, {load['end'][0]:.1f} at the end"
+             if load["start"] and load["end"] else ""))
     print(f"baseline: {result['baseline']['revision']} ({result['baseline']['root']})")
     print(f"current:  {result['current']['revision']} ({result['current']['root']})")
     print(f"cpu time per macro step, median of {result['repeats']} interleaved runs of {result['end_time_s']:g} s "
           f"simulated each (timed from step {result['skip_steps']}, after a {result['warm_up_s']:g} s warm-up run)")
-    header = f"{'case':<20} {'baseline us/step':>24} {'current us/step':>24} {'ratio':>6}  verdict"
+    print("ratio: of the medians (the verdict's); paired: median (min-max) of the ratios of the runs made back "
+          "to back")
+    header = (f"{'case':<19} {'baseline us/step':>22} {'current us/step':>22} {'ratio':>6} {'paired':>19}  "
+              f"verdict")
     print(header)
     print("-" * len(header))
     for row in result["cases"]:
         ratio = f"{row['ratio']:.3f}" if row["ratio"] is not None else "-"
-        print(f"{row['case']:<20} {_cell(row['baseline']):>24} {_cell(row['current']):>24} {ratio:>6}  "
-              f"{row['verdict']}")
+        paired = row["paired_ratio"]
+        paired = f"{paired['median']:.2f} ({paired['min']:.2f}-{paired['max']:.2f})" if paired else "-"
+        print(f"{row['case']:<19} {_cell(row['baseline']):>22} {_cell(row['current']):>22} {ratio:>6} "
+              f"{paired:>19}  {row['verdict']}")
         for note in row["notes"]:
             print(f"{'':<20} note: {note}")
 
@@ -323,7 +348,7 @@ def print_table(result: dict) -> None:
 def _cell(fig: dict | None) -> str:
     if fig is None:
         return "-"
-    return f"{fig['median_us']:.1f} ({fig['min_us']:.1f}-{fig['max_us']:.1f})"
+    return f"{fig['median_us']:.0f} ({fig['min_us']:.0f}-{fig['max_us']:.0f})"
 
 
 class BaselineTree:
@@ -396,8 +421,9 @@ def main(argv=None) -> int:
             current_root = args.current_dir.resolve()
             trees = [Tree("baseline", baseline_root, describe(baseline_root)),
                      Tree("current", current_root, describe(current_root))]
+            load_at_start = load_average()
             measure_all(trees, cases, args)
-            result = report(trees, cases, args)
+            result = report(trees, cases, args, load_at_start)
     except KeyboardInterrupt:
         print("bench_revisions: interrupted, nothing measured is reported (a temporary worktree was removed)",
               file=sys.stderr)
