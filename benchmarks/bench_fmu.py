@@ -1,8 +1,8 @@
 """Overhead of the FMU slave adapter per wheel and step, beyond the FMU's own work (issue: FMU benchmark).
 
 For the penalty contact FMU (FMI 2.0) and the Bekker contact FMU (FMI 3.0), both built from fmus/:
-  * t_adapter: FmuSlave.do_step (state -> FMU inputs incl. the terrain contact plane, set, doStep, get,
-    outputs -> world wrench, checks), called in a loop on a rolling wheel state;
+  * t_adapter: one slave-proxy step of the FmuSlave (the proxy cutting out the contact plane, state and
+    plane -> FMU inputs, set, doStep, get, outputs -> world wrench, checks), in a loop on a rolling wheel state;
   * t_fmu: the FMU alone, fmpy's raw ctypes calls with fixed inputs (set + doStep + get) -- the FMU's own
     work plus the unavoidable C call cost;
   * overhead = t_adapter - t_fmu, per wheel per step (goal <= 20 us);
@@ -29,6 +29,7 @@ sys.path.insert(0, str(ROOT))
 from cosim_app.config import parse_scenario  # noqa: E402
 from cosim.contract import WheelSpec, WheelState  # noqa: E402
 from cosim.fmu import FmuSlave  # noqa: E402
+from cosim.slave import SlaveProxy  # noqa: E402
 from cosim_app.fmu_build import build_all  # noqa: E402
 from cosim_app.scenario import run_scenario  # noqa: E402
 from cosim.terrain import flat_terrain  # noqa: E402
@@ -36,17 +37,18 @@ from cosim.terrain import flat_terrain  # noqa: E402
 
 def adapter_and_fmu_us(config, steps=20000):
     terrain = flat_terrain((0.0, 4.0), (-0.2, 0.2), 0.01)
-    slave = FmuSlave(config)
-    slave.setup(WheelSpec("w", 0.125, 0.125, 2.0, 12, 0.01, 25.0, 1.62), terrain)
-    slave.start(0.0)
+    proxy = SlaveProxy("w", FmuSlave(config))  # it serves the contact plane, as in a run
+    proxy.setup(WheelSpec("w", 0.125, 0.125, 2.0, 12, 0.01, 25.0, 1.62), terrain)
+    proxy.start(0.0)
+    slave = proxy.slave
     state = WheelState("w", 0.0, np.array([1.0, 0.0, 0.11]), np.eye(3), np.array([0.1, 0.0, 0.0]),
                        np.array([0.0, 0.9, 0.0]))
     for n in range(200):
-        slave.do_step(n * 1e-3, 1e-3, state)
+        proxy.do_step(n * 1e-3, 1e-3, state)
     t0 = time.process_time()
     for n in range(steps):
         state.position_m[0] = 1.0 + 1e-4 * n
-        slave.do_step(n * 1e-3, 1e-3, state)
+        proxy.do_step(n * 1e-3, 1e-3, state)
     adapter = (time.process_time() - t0) / steps * 1e6
     # the FMU alone: fixed inputs, raw calls
     fmu, component = slave.fmu, slave.fmu.component
@@ -72,7 +74,7 @@ def adapter_and_fmu_us(config, steps=20000):
     for n in range(steps):
         raw(n * 1e-3)
     alone = (time.process_time() - t0) / steps * 1e6
-    slave.end()
+    proxy.end()
     return adapter, alone
 
 
