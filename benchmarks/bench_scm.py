@@ -8,7 +8,7 @@ Prints:
     Bekker-Bekker, the ratio SCM-Bekker / SCM-SCM (seed paper: 0.80), and the same ratio for the contact
     models alone (MBS floor subtracted).
 Medians of ``--repeats`` interleaved runs (default 5). Usage: python benchmarks/bench_scm.py [--sim-time 10]
-[--tree DIR] [--json FILE]: ``--tree`` measures the code (contact_slaves, cosim, examples) of another checkout
+[--tree DIR] [--json FILE] [--wheel-only]: ``--wheel-only`` measures only the one-wheel figure, ``--tree`` measures the code (contact_slaves, cosim, examples) of another checkout
 with this benchmark (benchmarks/bench_scm_compare.py uses it to compare two commits), ``--json`` also writes
 the figures and every run's value to FILE.
 """
@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import argparse
 import copy
+import importlib
+import inspect
 import json
 import math
 import statistics
@@ -35,24 +37,33 @@ ROOT = Path(__file__).resolve().parents[1]
 def load_code(root: Path) -> SimpleNamespace:
     """The project code measured: that of the checkout ``root`` (first on sys.path)."""
     sys.path.insert(0, str(root))
-    from contact_slaves import SLAVE_TYPES
     from contact_slaves.scm import ScmSlave
-    from cosim_app.config import parse_scenario
     from cosim.contract import WheelSpec, WheelState
-    from cosim_app.scenario import run_scenario
+    from cosim.slave import SlaveProxy
     from cosim.terrain import flat_terrain
+    # the YAML application moved from cosim/ to cosim_app/ after 90d3d96 (the contract v1 baseline)
+    app = "cosim_app" if (root / "cosim_app" / "__init__.py").is_file() else "cosim"
+    config, scenario = importlib.import_module(app + ".config"), importlib.import_module(app + ".scenario")
     module = sys.modules[ScmSlave.__module__].__file__
     if not Path(module).resolve().is_relative_to(root):
         raise SystemExit(f"contact_slaves imported from {module}, not from {root}")
-    return SimpleNamespace(root=root, scm_module=module, SLAVE_TYPES=SLAVE_TYPES, ScmSlave=ScmSlave,
-                           parse_scenario=parse_scenario, WheelSpec=WheelSpec, WheelState=WheelState,
-                           run_scenario=run_scenario, flat_terrain=flat_terrain)
+    return SimpleNamespace(root=root, scm_module=module, ScmSlave=ScmSlave, SlaveProxy=SlaveProxy, config=config,
+                           WheelSpec=WheelSpec, WheelState=WheelState, run_scenario=scenario.run_scenario,
+                           flat_terrain=flat_terrain)
+
+
+def parse_scenario(code, data):
+    if "slave_types" in inspect.signature(code.config.parse_scenario).parameters:  # before the registry
+        from contact_slaves import SLAVE_TYPES
+        return code.config.parse_scenario(data, SLAVE_TYPES, code.root / "examples")
+    return code.config.parse_scenario(data, code.root / "examples")
 
 
 def scm_wheel_step_us(code, length_m: float, steps: int = 4000) -> tuple[float, int, float]:
-    """CPU per step (us), terrain memory (bytes), median contact nodes over the timed steps."""
+    """CPU per step (us) through the slave proxy (it serves the terrain and stages the changes) and the commit,
+    terrain memory (bytes), median contact nodes over the timed steps."""
     terrain = code.flat_terrain((0.0, length_m), (-0.2, 0.2), 0.01)
-    slave = code.ScmSlave()
+    slave = code.SlaveProxy("w", code.ScmSlave(), "scm")
     slave.setup(code.WheelSpec("w", 0.125, 0.125, 2.0, 12, 0.01, 25.0, 1.62), terrain)
     slave.start(0.0)
     speed, spin = 0.1, 0.9
@@ -68,13 +79,20 @@ def scm_wheel_step_us(code, length_m: float, steps: int = 4000) -> tuple[float, 
     for n in range(200):  # warm-up (compilation, first contact)
         slave.do_step(n * 1e-3, 1e-3, state(n))
         terrain.commit()
-    nodes = []
+    results = []
     t0 = time.process_time()
     for n in range(200, 200 + steps):
-        nodes.append(slave.do_step(n * 1e-3, 1e-3, state(n)).diagnostics.get("contact_nodes", math.nan))
+        results.append(slave.do_step(n * 1e-3, 1e-3, state(n)))
         terrain.commit()
     cpu_us = (time.process_time() - t0) / steps * 1e6
-    return cpu_us, terrain.memory_bytes, statistics.median(nodes)
+    return cpu_us, terrain.memory_bytes, statistics.median(contact_nodes(slave, r) for r in results)
+
+
+def contact_nodes(proxy, result) -> float:
+    """The contact-node diagnostic of a step: a dict by name (contract v1) or an array in declared order (v2)."""
+    if isinstance(result.diagnostics, dict):
+        return result.diagnostics.get("contact_nodes", math.nan)
+    return float(result.diagnostics[proxy.diagnostic_names.index("contact_nodes")])
 
 
 def rover_run(code, base, front, rear, sim_time_s, out, held=False) -> dict:
@@ -84,7 +102,7 @@ def rover_run(code, base, front, rear, sim_time_s, out, held=False) -> dict:
     data["rover"]["wheels"][1]["contact"] = rear
     if held:
         data["rover"]["fixed_chassis"] = True
-    scenario = code.parse_scenario(data, code.SLAVE_TYPES, code.root / "examples")
+    scenario = parse_scenario(code, data)
     return code.run_scenario(scenario, out, progress=False)
 
 
@@ -110,6 +128,7 @@ def main(argv=None) -> int:
     parser.add_argument("--tree", type=Path, default=ROOT,
                         help="checkout whose contact_slaves/cosim/examples are measured (default: this one)")
     parser.add_argument("--json", type=Path, help="also write the figures and all runs to this file")
+    parser.add_argument("--wheel-only", action="store_true", help="only the one-wheel figure, no rover runs")
     args = parser.parse_args(argv)
     code = load_code(args.tree.resolve())
     median = statistics.median
@@ -126,7 +145,25 @@ def main(argv=None) -> int:
     nodes_small, nodes_large = 401 * 41, 4001 * 41
     print(f"terrain memory with SCM layers: {small[0][1] / 1e6:.2f} MB for {nodes_small} nodes, "
           f"{large[0][1] / 1e6:.2f} MB for {nodes_large} nodes ({large[0][1] / nodes_large:.0f} bytes per node)")
+    results, runs, summaries = rover_figures(code, args) if not args.wheel_only else ({}, {}, {})
+    if args.json:
+        report = {
+            "tree": str(code.root), "commit": git_commit(code.root), "scm_module": code.scm_module,
+            "sim_time_s": args.sim_time, "repeats": args.repeats, "wheel_steps": args.wheel_steps,
+            "wheel_step_us": {"4m": small_us, "40m": large_us},
+            "wheel_step_us_runs": {"4m": [s[0] for s in small], "40m": [s[0] for s in large]},
+            "wheel_contact_nodes": small[0][2],
+            "terrain_memory_bytes": {"4m": small[0][1], "40m": large[0][1]},
+            "cpu_per_sim": results, "cpu_per_sim_runs": runs,
+            "scm_wheels": {name: scm_wheel_means(group[-1]) for name, group in summaries.items()},
+        }
+        args.json.write_text(json.dumps(report, indent=2))
+    return 0
 
+
+def rover_figures(code, args):
+    """cpu/sim of the paper rover per contact pairing (medians, every run, the last summaries); prints them."""
+    median = statistics.median
     base = yaml.safe_load((code.root / "examples" / "paper_rover.yaml").read_text())
     scm, bekker, none = {"type": "scm"}, {"type": "bekker"}, {"type": "none"}
     cases = {"SCM-SCM": (scm, scm, False), "SCM-Bekker": (scm, bekker, False), "Bekker-Bekker": (bekker, bekker, False),
@@ -149,19 +186,7 @@ def main(argv=None) -> int:
     print(f"SCM-Bekker / SCM-SCM = {ratio:.3f} (seed paper 0.80, goal <= 0.55); contact models alone "
           f"(MBS floor {floor:.4f} subtracted): {contact_ratio:.3f}")
     print(f"goal SCM-SCM cpu/sim <= 0.5 (seed paper 6.44): measured {results['SCM-SCM']:.4f}")
-    if args.json:
-        report = {
-            "tree": str(code.root), "commit": git_commit(code.root), "scm_module": code.scm_module,
-            "sim_time_s": args.sim_time, "repeats": args.repeats, "wheel_steps": args.wheel_steps,
-            "wheel_step_us": {"4m": small_us, "40m": large_us},
-            "wheel_step_us_runs": {"4m": [s[0] for s in small], "40m": [s[0] for s in large]},
-            "wheel_contact_nodes": small[0][2],
-            "terrain_memory_bytes": {"4m": small[0][1], "40m": large[0][1]},
-            "cpu_per_sim": results, "cpu_per_sim_runs": runs,
-            "scm_wheels": {name: scm_wheel_means(group[-1]) for name, group in summaries.items()},
-        }
-        args.json.write_text(json.dumps(report, indent=2))
-    return 0
+    return results, runs, summaries
 
 
 if __name__ == "__main__":

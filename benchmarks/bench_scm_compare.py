@@ -9,7 +9,9 @@ filled (bench_scm.py also warms up in-process, so compilation is never timed).
 
 OLD and NEW are git revisions (checked out as temporary worktrees, removed afterwards) or directories of a
 checkout; NEW defaults to this checkout as it is (uncommitted changes included).
-Usage: python benchmarks/bench_scm_compare.py b77219d [d62887d] [--rounds 5] [--sim-time 10] [--json out.json]
+``--wheel-only``: only the one-wheel figures (no rover runs).
+Usage: python benchmarks/bench_scm_compare.py b77219d [d62887d] [--rounds 5] [--sim-time 10] [--wheel-only]
+[--json out.json]
 """
 from __future__ import annotations
 
@@ -48,7 +50,8 @@ def bench(tree: Path, out: Path, extra: list[str]) -> dict:
 
 def pooled(reports: list[dict]) -> dict[str, list[float]]:
     values = {f"wheel {k}": [v for r in reports for v in r["wheel_step_us_runs"][k]] for k in WHEEL}
-    values.update({k: [v for r in reports for v in r["cpu_per_sim_runs"][k]] for k in ROVER})
+    values.update({k: [v for r in reports for v in r["cpu_per_sim_runs"][k]] for k in ROVER
+                   if k in reports[0]["cpu_per_sim_runs"]})
     return values
 
 
@@ -62,22 +65,27 @@ def main(argv=None) -> int:
     parser.add_argument("--wheel-steps", type=int, default=4000)
     parser.add_argument("--limit", type=float, default=1.30, help="largest accepted ratio new/old")
     parser.add_argument("--json", type=Path, help="write the medians, ratios and every run to this file")
+    parser.add_argument("--wheel-only", action="store_true", help="only the one-wheel figures, no rover runs")
     args = parser.parse_args(argv)
-    extra = ["--repeats", str(args.repeats), "--sim-time", str(args.sim_time), "--wheel-steps", str(args.wheel_steps)]
+    only = ["--wheel-only"] if args.wheel_only else []
+    extra = ["--repeats", str(args.repeats), "--sim-time", str(args.sim_time), "--wheel-steps", str(args.wheel_steps),
+             *only]
 
     scratch = Path(tempfile.mkdtemp(prefix="scm_compare_"))
     worktrees: list[Path] = []
     try:
         trees = {name: checkout(spec, scratch, name, worktrees) for name, spec in (("old", args.old), ("new", args.new))}
         for name, tree in trees.items():  # numba compilation into the tree's cache, not measured
-            bench(tree, scratch / f"warm_{name}.json", ["--repeats", "1", "--sim-time", "0.01", "--wheel-steps", "10"])
+            bench(tree, scratch / f"warm_{name}.json",
+                  ["--repeats", "1", "--sim-time", "0.01", "--wheel-steps", "10", *only])
         reports = {"old": [], "new": []}
         for i in range(args.rounds):
             for name in (("old", "new") if i % 2 == 0 else ("new", "old")):
                 reports[name].append(bench(trees[name], scratch / f"{name}{i}.json", extra))
+                rover = reports[name][-1]["cpu_per_sim"]
                 print(f"round {i + 1}/{args.rounds} {name}: "
-                      f"{reports[name][-1]['wheel_step_us']['4m']:.1f} us/step, "
-                      f"SCM-SCM {reports[name][-1]['cpu_per_sim']['SCM-SCM']:.4f}", flush=True)
+                      f"{reports[name][-1]['wheel_step_us']['4m']:.1f} us/step"
+                      + (f", SCM-SCM {rover['SCM-SCM']:.4f}" if rover else ""), flush=True)
     finally:
         for path in worktrees:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(path)], check=False)
