@@ -24,8 +24,18 @@ import numpy as np
 
 from .contract import (CONTACT_PLANE, INITIAL_HEIGHT_LAYER, TERRAIN_WINDOW, ContactPlane, SlaveInfo, StepInput,
                        StepResult, TerrainWindow, WheelSpec, WheelState)
+from ._jit import njit
 from .errors import SimulationError
 from .terrain import contact_plane, footprint_window
+
+
+@njit
+def all_finite(values) -> bool:
+    """No NaN or infinity in ``values`` (compiled: about 1 us for a wheel's window, numpy's sum takes 4)."""
+    for value in values.flat:
+        if not math.isfinite(value):
+            return False
+    return True
 
 
 class LifecycleError(RuntimeError):
@@ -179,11 +189,10 @@ class SlaveProxy:
             if delta.shape != shape:
                 self._refuse_change(t_s, f"returned a change of layer {layer!r} of shape {delta.shape}, "
                                          f"its window {shape}")
-            if not math.isfinite(float(delta.sum())):
+            if not all_finite(delta):
                 self._refuse_change(t_s, f"returned a change of layer {layer!r} holding NaN or infinite values")
         if shape[0] and shape[1]:
-            for layer, delta in changes.items():
-                self.terrain.stage_change(self.wheel_id, layer, window.i0, window.j0, delta)
+            self.terrain.stage_window_changes(self.wheel_id, window.i0, window.j0, changes)
 
     def _refuse_change(self, t_s: float, what: str) -> None:
         raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} {what} at t={t_s:.6g} s")

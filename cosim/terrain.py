@@ -216,6 +216,7 @@ class HeightField:
         self.soil = soil or SoilParameters()
         # per-node state of deforming soil models (e.g. SCM's plastic sinkage), same grid, made on demand
         self.layers: dict[str, np.ndarray] = {"height": self.heights}
+        self._read_only_layers: dict[str, np.ndarray] = {}
         self._staged: dict[str, list[tuple[str, int, int, np.ndarray]]] = {}
 
     # -- geometry -------------------------------------------------------------------------------
@@ -254,13 +255,17 @@ class HeightField:
 
     def window(self, i0: int, i1: int, j0: int, j1: int, names) -> dict[str, np.ndarray]:
         """Read-only views of the named layers on nodes [i0:i1, j0:j1] ("initial_height": the undisturbed surface)."""
-        views = {}
-        for name in names:
-            layer = self.initial_heights if name == "initial_height" else self.layers[name]
-            view = layer[i0:i1, j0:j1]
+        return {name: self._read_only_layer(name)[i0:i1, j0:j1] for name in names}
+
+    def _read_only_layer(self, name: str) -> np.ndarray:
+        """A read-only view of a whole layer, made once: slices of it are read-only too (a flag set per slice
+        would cost more than the slice)."""
+        view = self._read_only_layers.get(name)
+        if view is None:
+            view = (self.initial_heights if name == "initial_height" else self.layers[name]).view()
             view.flags.writeable = False
-            views[name] = view
-        return views
+            self._read_only_layers[name] = view
+        return view
 
     @property
     def memory_bytes(self) -> int:
@@ -281,6 +286,14 @@ class HeightField:
         if layer not in self.layers:
             raise ValueError(f"staged block of {owner!r} names unknown terrain layer {layer!r}")
         self._staged.setdefault(owner, []).append((layer, i0, j0, delta.copy()))
+
+    def stage_window_changes(self, owner: str, i0: int, j0: int, deltas: dict[str, np.ndarray]) -> None:
+        """Stage a window's checked changes (the slave proxy's path): blocks of equal shape at [i0, j0], inside
+        the grid, of existing layers. Not copied: a slave's result is not touched again before the commit
+        that ends its step."""
+        staged = self._staged.setdefault(owner, [])
+        for layer, delta in deltas.items():
+            staged.append((layer, i0, j0, delta))
 
     def stage_height_change(self, owner: str, i0: int, j0: int, delta_m: np.ndarray) -> None:
         self.stage_change(owner, "height", i0, j0, delta_m)
