@@ -252,6 +252,11 @@ DIAGNOSTIC_LAYOUT = ("sinkage_m", "contact_nodes", "contact_area_m2", "character
                      "contact_length_m", "entry_angle_rad", "drawbar_pull_N", "shear_thrust_N",
                      "compaction_resistance_N")
 N_DIAGNOSTICS = len(DIAGNOSTIC_LAYOUT)
+# layout of the kernel's packed result: force, torque, the slave's slip, DIAGNOSTIC_LAYOUT
+OUT_FORCE, OUT_TORQUE, OUT_SLIP, OUT_DIAGNOSTICS = 0, 3, 6, 7
+OUT_SIZE = OUT_DIAGNOSTICS + N_DIAGNOSTICS
+CHANGED_LAYERS = (HEIGHT_LAYER, LAYER_PLASTIC, LAYER_SHEAR_X, LAYER_SHEAR_Y)  # the kernel's deltas, in this order
+N_CHANGED_LAYERS = len(CHANGED_LAYERS)
 (D_SINKAGE, D_CONTACT_NODES, D_CONTACT_AREA, D_CHARACTERISTIC_WIDTH, D_DISPLACED_VOLUME, D_BULLDOZED_VOLUME,
  D_EROSION_SWEEPS, D_WHEEL_LOAD, D_ELASTIC_MODULUS, D_CONTACT_LENGTH, D_ENTRY_ANGLE, D_DRAWBAR_PULL, D_SHEAR_THRUST,
  D_COMPACTION_RESISTANCE) = range(N_DIAGNOSTICS)
@@ -721,20 +726,18 @@ def scm_body_step(body, centre, rotation, velocity, omega, heights, initial_heig
     and terrain normals under the body never leave it).
     geometry: wheel G_* (wheel_geometry); plate [length along the heading, width]. soil: S_* (soil_vector).
     model: M_* (model_vector).
-    Returns (force, torque, diagnostics, d_height, d_plastic, d_shear_x, d_shear_y): the deltas of the
-    window's layers; diagnostics as DIAGNOSTIC_LAYOUT. Sinkage: the deepest rim point over a node in
-    contact below the undisturbed surface ``initial_heights`` (grousers not counted).
+    Returns (out, deltas): ``out`` = [force 3, torque 3, a free slot (the slave's slip), diagnostics as
+    DIAGNOSTIC_LAYOUT] (OUT_* indices), ``deltas`` (4, ni, nj) the changes of the window's CHANGED_LAYERS
+    (two arrays, not seven: each array a compiled function returns costs a boxing). Sinkage: the deepest
+    rim point over a node in contact below the undisturbed surface ``initial_heights`` (grousers not counted).
     """
     ni, nj = heights.shape
-    d_height = np.zeros((ni, nj))
-    d_plastic = np.zeros((ni, nj))
-    d_shear_x = np.zeros((ni, nj))
-    d_shear_y = np.zeros((ni, nj))
-    force = np.zeros(3)
-    torque = np.zeros(3)
-    diagnostics = np.zeros(N_DIAGNOSTICS)
+    deltas = np.zeros((N_CHANGED_LAYERS, ni, nj))
+    d_height, d_plastic, d_shear_x, d_shear_y = deltas[0], deltas[1], deltas[2], deltas[3]
+    out = np.zeros(OUT_SIZE)
+    force, torque, diagnostics = out[OUT_FORCE:OUT_FORCE + 3], out[OUT_TORQUE:OUT_TORQUE + 3], out[OUT_DIAGNOSTICS:]
     if ni == 0 or nj == 0:
-        return force, torque, diagnostics, d_height, d_plastic, d_shear_x, d_shear_y
+        return out, deltas
     fx, fy, ax, ay, spin, v_forward = _heading_frame(rotation, velocity, omega)
     radius, width, grouser_height, corners, u_range, active = _body_outline(body, rotation, fx, fy, geometry, spacing)
     node_u, node_l, node_depth, on_grouser, bottom, point_w, rim_w, in_contact = _body_bottom(
@@ -774,7 +777,7 @@ def scm_body_step(body, centre, rotation, velocity, omega, heights, initial_heig
     diagnostics[D_DRAWBAR_PULL] = force[0] * fx + force[1] * fy
     diagnostics[D_SHEAR_THRUST] = diagnostics[D_DRAWBAR_PULL] + compaction  # the shear's part of the forward force
     diagnostics[D_COMPACTION_RESISTANCE] = compaction
-    return force, torque, diagnostics, d_height, d_plastic, d_shear_x, d_shear_y
+    return out, deltas
 
 
 def soil_vector(soil: SoilParameters) -> np.ndarray:
@@ -810,7 +813,6 @@ def wheel_geometry(wheel, params: ScmParameters) -> np.ndarray:
 # the window an SCM body works on, and the layers it changes (returned as StepResult.terrain_changes)
 SCM_LAYERS = (LayerSpec(HEIGHT_LAYER), LayerSpec(INITIAL_HEIGHT_LAYER), LayerSpec(LAYER_PLASTIC),
               LayerSpec(LAYER_SHEAR_X, "float32"), LayerSpec(LAYER_SHEAR_Y, "float32"))
-CHANGED_LAYERS = (HEIGHT_LAYER, LAYER_PLASTIC, LAYER_SHEAR_X, LAYER_SHEAR_Y)
 SCM_DIAGNOSTICS = (
     Diagnostic("slip", "1", "longitudinal slip (omega R - v) / max(omega R, v)"),
     Diagnostic("sinkage_m", "m", "deepest rim point over a node in contact below the undisturbed surface"),
@@ -852,13 +854,13 @@ def step_body_on_terrain(terrain, owner, body, centre, rotation, velocity, omega
                                       0.5 * geometry[G_WIDTH], int(model[M_MARGIN]) + 1, terrain.x_min_m,
                                       terrain.y_min_m, terrain.spacing_m, nx, ny)
     window = terrain.window(i0, i1, j0, j1, [spec.name for spec in SCM_LAYERS])
-    force, torque, diagnostics, *changes = scm_body_step(
+    out, deltas = scm_body_step(
         body, centre, rotation, velocity, omega, *window.values(), i0, j0, terrain.x_min_m, terrain.y_min_m,
         terrain.spacing_m, geometry, soil_values, model, step_s)
     if i1 > i0 and j1 > j0:
-        for layer, delta in zip(CHANGED_LAYERS, changes):
+        for layer, delta in zip(CHANGED_LAYERS, deltas):
             terrain.stage_change(owner, layer, i0, j0, delta)
-    return force, torque, diagnostics
+    return out[OUT_FORCE:OUT_FORCE + 3], out[OUT_TORQUE:OUT_TORQUE + 3], out[OUT_DIAGNOSTICS:]
 
 
 class ScmSlave(ContactSlave):
@@ -882,7 +884,7 @@ class ScmSlave(ContactSlave):
     def do_step(self, step):
         state, window = step.state, step.window
         layers = window.layers
-        force, torque, diag, d_height, d_plastic, d_shear_x, d_shear_y = scm_body_step(
+        out, deltas = scm_body_step(
             BODY_WHEEL, state.position_m, state.rotation, state.velocity_m_per_s, state.angular_velocity_rad_per_s,
             layers[HEIGHT_LAYER], layers[INITIAL_HEIGHT_LAYER], layers[LAYER_PLASTIC], layers[LAYER_SHEAR_X],
             layers[LAYER_SHEAR_Y], window.i0, window.j0, window.x_min_m, window.y_min_m, window.spacing_m,
@@ -890,10 +892,8 @@ class ScmSlave(ContactSlave):
         axle = state.rotation[:, 1]
         spin = float(state.angular_velocity_rad_per_s.dot(axle))
         forward = cross3(axle, _UP)  # np.cross costs ~10 us per call, the compiled one ~1 us
-        diagnostics = np.empty(1 + N_DIAGNOSTICS)
-        diagnostics[0] = slip_ratio(spin, self.wheel.radius_m, float(state.velocity_m_per_s.dot(forward)),
-                                    self.params.slip_speed_eps_m_per_s)
-        diagnostics[1:] = diag
-        return StepResult(Wrench(force, torque), diagnostics,
-                          {HEIGHT_LAYER: d_height, LAYER_PLASTIC: d_plastic, LAYER_SHEAR_X: d_shear_x,
-                           LAYER_SHEAR_Y: d_shear_y})
+        out[OUT_SLIP] = slip_ratio(spin, self.wheel.radius_m, float(state.velocity_m_per_s.dot(forward)),
+                                   self.params.slip_speed_eps_m_per_s)
+        # diagnostics: slip, then DIAGNOSTIC_LAYOUT (the declared order)
+        return StepResult(Wrench(out[OUT_FORCE:OUT_FORCE + 3], out[OUT_TORQUE:OUT_TORQUE + 3]), out[OUT_SLIP:],
+                          dict(zip(CHANGED_LAYERS, deltas)))

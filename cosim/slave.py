@@ -112,6 +112,8 @@ class SlaveProxy:
         self.wheel, self.terrain = wheel, terrain
         for spec in self.info.window_layers:
             self._check_layer(spec, terrain)
+        # the declared layers as read-only views of the whole grid, made once: a window is their slices
+        self._layer_views = tuple((spec.name, terrain.read_only_layer(spec.name)) for spec in self.info.window_layers)
         self._window_half_length_m = wheel.radius_m + wheel.grouser_height_m
         self.slave.setup(wheel, terrain.soil)
         self.phase = _SET_UP
@@ -153,7 +155,7 @@ class SlaveProxy:
                                           0.5 * self.wheel.width_m, self.info.window_margin_nodes, tr.x_min_m,
                                           tr.y_min_m, tr.spacing_m, nx, ny)
         return TerrainWindow(i0, j0, tr.x_min_m, tr.y_min_m, tr.spacing_m,
-                             tr.window(i0, i1, j0, j1, self.info.layer_names))
+                             {name: view[i0:i1, j0:j1] for name, view in self._layer_views})
 
     # -- what comes back ---------------------------------------------------------------------------------
     def _check(self, result: StepResult, t_s: float, window) -> None:

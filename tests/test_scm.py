@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from contact_slaves.scm import (BODY_PLATE, BODY_WHEEL, DIAGNOSTIC_LAYOUT, LAYER_PLASTIC, LAYER_SHEAR_X,
+from contact_slaves.scm import (BODY_PLATE, BODY_WHEEL, DIAGNOSTIC_LAYOUT, LAYER_PLASTIC, LAYER_SHEAR_X, OUT_DIAGNOSTICS,
                                 LAYER_SHEAR_Y, ScmParameters, ScmSlave, erode, model_vector, node_pressure,
                                 scm_body_step, soil_vector, step_body_on_terrain, wheel_geometry)
 from cosim_app.config import soil_presets
@@ -375,10 +375,9 @@ def test_footprint_window_holds_everything_the_kernel_samples(normal_direction):
         return scm_body_step(BODY_WHEEL, centre, rotation, velocity, omega, *window, a0, b0, 0.0, -0.4, spacing,
                              wheel_geometry(wheel, params), soil_vector(terrain.soil), model_vector(params, 25.0), 1e-3)
 
-    exact, padded = step(0), step(3)
-    for a, b in zip(exact[:3], padded[:3]):
-        np.testing.assert_array_equal(a, b)
-    assert exact[2][DIAGNOSTIC_LAYOUT.index("contact_nodes")] > 50
-    for a, b in zip(exact[3:], padded[3:]):
+    (exact_out, exact_deltas), (padded_out, padded_deltas) = step(0), step(3)
+    np.testing.assert_array_equal(exact_out, padded_out)
+    assert exact_out[OUT_DIAGNOSTICS + DIAGNOSTIC_LAYOUT.index("contact_nodes")] > 50
+    for a, b in zip(exact_deltas, padded_deltas):
         np.testing.assert_array_equal(a, b[3:-3, 3:-3])
         assert not b[:3].any() and not b[-3:].any() and not b[:, :3].any() and not b[:, -3:].any()
