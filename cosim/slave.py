@@ -30,6 +30,20 @@ from .terrain import contact_plane, footprint_window
 
 
 @njit
+def finite_sum(force, torque, diagnostics) -> bool:
+    """The wrench and diagnostics hold no NaN or infinity: their sum is finite (a sum is NaN or inf iff a term
+    is, or it overflows). One compiled call: about 1 us, a third of summing them in Python."""
+    total = 0.0
+    for value in force:
+        total += value
+    for value in torque:
+        total += value
+    for value in diagnostics:
+        total += value
+    return math.isfinite(total)
+
+
+@njit
 def all_finite(values) -> bool:
     """No NaN or infinity in ``values`` (compiled: about 1 us for a wheel's window, numpy's sum takes 4)."""
     for value in values.flat:
@@ -164,20 +178,25 @@ class SlaveProxy:
         if force.shape != (3,) or torque.shape != (3,):
             raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} returned a wrench of "
                                   f"shapes {force.shape} and {torque.shape} at t={t_s:.6g} s; expected (3,) and (3,)")
-        # a sum is NaN or inf iff a term is (or it overflows); Python's sum of these short lists is several times
-        # cheaper than numpy's sum of a small array
-        if not math.isfinite(sum(force.tolist()) + sum(torque.tolist())):
-            raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} returned a "
-                                  f"non-finite wrench {wrench.to_array().tolist()} at t={t_s:.6g} s")
         diagnostics = result.diagnostics
         if diagnostics.shape != (self._n_diagnostics,):
             raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} returned "
                                   f"diagnostics of shape {diagnostics.shape} at t={t_s:.6g} s; it declares "
                                   f"{self._n_diagnostics}: {', '.join(self.diagnostic_names)}")
-        if self._n_diagnostics and not math.isfinite(sum(diagnostics.tolist())):
-            k = int(np.flatnonzero(~np.isfinite(diagnostics))[0])
+        if finite_sum(force, torque, diagnostics):
+            return self._check_changes(result, t_s)
+        if not math.isfinite(sum(force.tolist()) + sum(torque.tolist())):
+            raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} returned a "
+                                  f"non-finite wrench {wrench.to_array().tolist()} at t={t_s:.6g} s")
+        bad = np.flatnonzero(~np.isfinite(diagnostics))
+        if bad.size:
+            k = int(bad[0])
             raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} returned diagnostic "
                                   f"{self.diagnostic_names[k]}={diagnostics[k]} at t={t_s:.6g} s")
+        raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} returned a wrench and "
+                              f"diagnostics whose sum overflows at t={t_s:.6g} s")
+
+    def _check_changes(self, result: StepResult, t_s: float) -> None:
         if result.terrain_changes and not self.info.deforms_terrain:
             raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} returned terrain changes "
                                   f"at t={t_s:.6g} s but does not declare deforms_terrain")

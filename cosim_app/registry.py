@@ -60,9 +60,8 @@ def parameters_class(cls: type[ContactSlave]):
 
 
 def uses_soil(cls: type[ContactSlave]) -> bool:
-    """Whether the slave takes soil parameters (``soil=`` at construction), as its ``info`` declares; a
-    slave not yet on contract v2 (SlaveInfo) says so in its own ``uses_soil`` attribute."""
-    return cls.info.uses_soil or getattr(cls, "uses_soil", False)
+    """Whether the slave takes soil parameters (``soil=`` at construction), as its ``info`` declares."""
+    return cls.info.uses_soil
 
 
 def make_slave(contact_spec) -> ContactSlave:
