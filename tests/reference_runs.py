@@ -13,6 +13,7 @@ flow, bulldozing and erosion, the FMU adapter and every tier.
 """
 from __future__ import annotations
 
+import importlib
 import inspect
 import json
 import platform
@@ -92,11 +93,15 @@ def run_case(case: str) -> dict[str, np.ndarray]:
         original_init(*bound.args, **bound.kwargs)
 
     orchestrator.FixedStepOrchestrator.__init__ = init
+    scenario_module = _application_module("scenario")
+    draw_run_plots = scenario_module.draw_run_plots
+    scenario_module.draw_run_plots = lambda out, title: []  # figures are not results (and cost a second a run)
     try:
         with tempfile.TemporaryDirectory() as out:
             _run(case, Path(out))
     finally:
         orchestrator.FixedStepOrchestrator.__init__ = original_init
+        scenario_module.draw_run_plots = draw_run_plots
     arrays = {}
     for k, (capture, terrain) in enumerate(zip(captures, terrains)):
         for key, values in capture.columns.items():
@@ -106,8 +111,17 @@ def run_case(case: str) -> dict[str, np.ndarray]:
     return arrays
 
 
+def _application_module(name: str):
+    """The application's module ``name``: in cosim_app/ since contract v2, in cosim/ before (the records were
+    made with that code)."""
+    try:
+        return importlib.import_module(f"cosim_app.{name}")
+    except ModuleNotFoundError:
+        return importlib.import_module(f"cosim.{name}")
+
+
 def _run(case: str, out: Path) -> None:
-    from cosim_app.cli import main
+    main = _application_module("cli").main
 
     path = EXAMPLES / f"{case}.yaml"
     if case in RIGS:
