@@ -31,7 +31,6 @@ from cosim.errors import ConfigError, SimulationError
 from .plausibility import PlausibilityGuard, check_rig, read_checks
 from .registry import make_slave, master_builder
 
-RIG_MODES = ("slip", "towed")
 _NAME = re.compile(r"^[A-Za-z0-9_-]+$")
 
 
