@@ -19,7 +19,11 @@ META = json.loads((DATA / "meta.json").read_text())
 SAME_PLATFORM = META["fingerprint"] == fingerprint()
 
 
-@pytest.mark.parametrize("case", CASES)
+# the multipass rig (two SCM passes, 2300 steps) is the longest case: in the slow run only
+SLOW_CASES = ("rig/multipass_scm",)
+
+
+@pytest.mark.parametrize("case", [pytest.param(c, marks=pytest.mark.slow) if c in SLOW_CASES else c for c in CASES])
 def test_example_results_are_those_recorded_before_the_change(case):
     if case in FMU_CASES:
         build_example_fmus()
