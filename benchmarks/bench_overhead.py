@@ -22,7 +22,7 @@ terrain.commit, master.apply_wrenches (loads) and every observer's on_step (obse
 instrumented run's cpu per step minus their sum (Exudyn's integration, the pre-step callback, the
 orchestrator's own code). The timers add their own cost (about 0.1-0.2 us per wrapped call), so the
 instrumented total is above the un-instrumented one.
-Usage: python benchmarks/bench_overhead.py [--repeats N] [--end-time S] [--json PATH]
+Usage: python benchmarks/bench_overhead.py [--repeats N] [--end-time S] [--record-time S] [--json PATH]
 """
 from __future__ import annotations
 
