@@ -51,11 +51,10 @@ from .slave import ContactSlave
 
 LOG = logging.getLogger("cosim.fmu")
 
-_TORQUE_UNITS, _DIMENSIONLESS = TORQUE_UNITS, DIMENSIONLESS
 # expected unit per contract quantity (the first spelling is the one error messages name)
-_UNITS = {"position": ("m",), "rotation": _DIMENSIONLESS, "velocity": ("m/s",), "angular_velocity": ("rad/s", "1/s"),
-          "terrain_point": ("m",), "terrain_normal": _DIMENSIONLESS, "terrain_height": ("m",),
-          "force": ("N",), "torque": _TORQUE_UNITS}
+_UNITS = {"position": ("m",), "rotation": DIMENSIONLESS, "velocity": ("m/s",), "angular_velocity": ("rad/s", "1/s"),
+          "terrain_point": ("m",), "terrain_normal": DIMENSIONLESS, "terrain_height": ("m",),
+          "force": ("N",), "torque": TORQUE_UNITS}
 _SIZES = {"position": 3, "rotation": 9, "velocity": 3, "angular_velocity": 3, "terrain_point": 3,
           "terrain_normal": 3, "terrain_height": 1, "force": 3, "torque": 3}
 # soil field -> {FMU unit: factor from the contract's value}; None: any unit (the Bekker moduli's depends on n)
@@ -309,7 +308,7 @@ def _read_diagnostics(section, variables):
         variable = variables.claim(name, diag.key_path(key), ("output",), units, _REAL_OR_BOOLEAN,
                                    slot=f"diagnostic {key!r}")
         if variable.type == "Boolean":
-            if units != _DIMENSIONLESS:
+            if units != DIMENSIONLESS:
                 raise ConfigError(diag.key_path(key), f"{name!r} of {variables.fmu_name} is a Boolean; "
                                                       f"{key!r} is in {units[0]!r}")
             booleans.add(name)

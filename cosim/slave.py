@@ -114,7 +114,8 @@ class SlaveProxy:
         self.info: SlaveInfo = slave.info
         self.diagnostic_names = self.info.diagnostic_names
         self._n_diagnostics = len(self.diagnostic_names)
-        self._changeable = frozenset(self.info.layer_names) - {INITIAL_HEIGHT_LAYER}
+        self._layer_names = self.info.layer_names
+        self._changeable = frozenset(self._layer_names) - {INITIAL_HEIGHT_LAYER}
 
     def _require(self, call: str, *allowed: str) -> None:
         if self.phase not in allowed:
@@ -126,8 +127,6 @@ class SlaveProxy:
         self.wheel, self.terrain = wheel, terrain
         for spec in self.info.window_layers:
             self._check_layer(spec, terrain)
-        # the declared layers as read-only views of the whole grid, made once: a window is their slices
-        self._layer_views = tuple((spec.name, terrain.read_only_layer(spec.name)) for spec in self.info.window_layers)
         self._window_half_length_m = wheel.radius_m + wheel.grouser_height_m
         self.slave.setup(wheel, terrain.soil)
         self.phase = _SET_UP
@@ -169,7 +168,7 @@ class SlaveProxy:
                                           0.5 * self.wheel.width_m, self.info.window_margin_nodes, tr.x_min_m,
                                           tr.y_min_m, tr.spacing_m, nx, ny)
         return TerrainWindow(i0, j0, tr.x_min_m, tr.y_min_m, tr.spacing_m,
-                             {name: view[i0:i1, j0:j1] for name, view in self._layer_views})
+                             tr.window(i0, i1, j0, j1, self._layer_names))
 
     # -- what comes back ---------------------------------------------------------------------------------
     def _check(self, result: StepResult, t_s: float, window) -> None:

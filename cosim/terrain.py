@@ -255,7 +255,8 @@ class HeightField:
 
     def window(self, i0: int, i1: int, j0: int, j1: int, names) -> dict[str, np.ndarray]:
         """Read-only views of the named layers on nodes [i0:i1, j0:j1] ("initial_height": the undisturbed surface)."""
-        return {name: self.read_only_layer(name)[i0:i1, j0:j1] for name in names}
+        views = self._read_only_layers
+        return {name: (views[name] if name in views else self.read_only_layer(name))[i0:i1, j0:j1] for name in names}
 
     def read_only_layer(self, name: str) -> np.ndarray:
         """A read-only view of a whole layer, made once: slices of it are read-only too (a flag set per slice

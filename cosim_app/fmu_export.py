@@ -33,8 +33,7 @@ import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 
 from {slave_module} import {slave_class} as SLAVE_CLASS
-from cosim.contract import PLANE_SIZE, ContactPlane, StepInput, WheelSpec, WheelState
-from cosim.fmu import units_from_name
+from cosim.contract import PLANE_SIZE, ContactPlane, StepInput, WheelSpec, WheelState, units_from_name
 from cosim.terrain import SoilParameters, plane_sinkage
 
 TIER = "{tier}"
