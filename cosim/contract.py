@@ -180,7 +180,11 @@ class WheelSpec:
 
 @dataclass
 class WheelState:
-    """Wheel pose and twist at one communication point, world frame."""
+    """Wheel pose and twist at one communication point, world frame.
+
+    Valid until the master's next ``wheel_states`` call: a master may return the same objects every step with
+    their arrays updated in place (no allocation per step); whoever keeps a state across steps copies it.
+    """
 
     wheel_id: str
     time_s: float
@@ -197,6 +201,11 @@ class WheelState:
     def to_array(self) -> np.ndarray:
         return np.concatenate((self.position_m, self.rotation.reshape(9), self.velocity_m_per_s,
                                self.angular_velocity_rad_per_s)).astype(float)
+
+    def copy(self) -> "WheelState":
+        """A state that stays as it is: a master may hand out the same states, updated in place, every step."""
+        return WheelState(self.wheel_id, self.time_s, self.position_m.copy(), self.rotation.copy(),
+                          self.velocity_m_per_s.copy(), self.angular_velocity_rad_per_s.copy())
 
     @classmethod
     def from_array(cls, wheel_id: str, time_s: float, values) -> "WheelState":

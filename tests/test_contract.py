@@ -582,3 +582,14 @@ def test_a_deforming_wheel_beyond_the_grid_gets_an_empty_window_and_stages_nothi
     window = proxy.slave.steps[0].window
     assert window.shape == (0, 3) and not terrain.has_staged_changes  # j in [floor(4.5), ceil(5.5) + 1)
     assert StepInput.from_bytes(proxy.slave.steps[0].to_bytes()).window.shape == (0, 3)
+
+
+def test_a_copied_wheel_state_keeps_its_values_when_the_original_is_updated_in_place():
+    state = WheelState("w", 0.5, np.array([1.0, 2.0, 3.0]), np.eye(3), np.array([0.1, 0.0, 0.0]),
+                       np.array([0.0, 2.0, 0.0]))
+    kept = state.copy()
+    for array in (state.position_m, state.rotation, state.velocity_m_per_s, state.angular_velocity_rad_per_s):
+        array *= -1.0  # the master's in-place update of its buffers
+    assert kept.position_m.tolist() == [1.0, 2.0, 3.0] and kept.rotation.tolist() == np.eye(3).tolist()
+    assert kept.velocity_m_per_s.tolist() == [0.1, 0.0, 0.0] and kept.angular_velocity_rad_per_s.tolist() == [0.0, 2.0, 0.0]
+    assert (kept.wheel_id, kept.time_s) == ("w", 0.5)
