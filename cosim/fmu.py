@@ -47,7 +47,7 @@ import numpy as np
 from .contract import (CONTACT_PLANE, DIMENSIONLESS, NO_TERRAIN, TORQUE_UNITS, Diagnostic, SlaveInfo, StepResult,
                        Wrench, units_from_name)
 from .errors import ConfigError, SimulationError
-from .slave import ContactSlave
+from .slave import ContactSlave, all_finite
 
 LOG = logging.getLogger("cosim.fmu")
 
@@ -345,6 +345,7 @@ _INSTANCES: dict[int, "FmuSlave"] = {}
 _INSTANCE_KEYS = itertools.count(1)
 _LOG_LEVELS = {0: logging.INFO, 1: logging.WARNING, 2: logging.ERROR, 3: logging.ERROR, 4: logging.ERROR}
 _DISCARD = 2  # FMI status from which on a message explains a failure
+_WARNING = 1  # the worst status a call may return and still have succeeded (fmpy raises above it)
 
 
 def _route_fmi2_message(environment, instance_name, status, category, message):
@@ -421,22 +422,39 @@ class FmuSlave(ContactSlave):
     def _bind(self, description, soil):
         refs = {v.name: v.valueReference for v in description.modelVariables}
         config, booleans = self.config, self.config.booleans
-        self.inputs = {m.quantity: m for m in config.inputs}
         self.outputs = {m.quantity: m for m in config.outputs}
         soil_value = {s: s.factor * float(getattr(soil, s.field)) for s in config.soil}
         soil_inputs = [s for s in config.soil if s.causality == "input"]  # set every step with the pose
         soil_parameters = [s for s in config.soil if s.causality == "parameter"]  # set before initialisation
         input_refs = [refs[n] for m in config.inputs for n in m.variables] + [refs[s.variable] for s in soil_inputs]
-        self.soil_values = [soil_value[s] for s in soil_inputs]
         self.parameter_refs = [refs[n] for n, _ in config.parameters] + [refs[s.variable] for s in soil_parameters]
         self.parameter_values = [v for _, v in config.parameters] + [soil_value[s] for s in soil_parameters]
         diagnostic_outputs = [n for _, n in config.diagnostics] + list(config.record)
         reals = [n for m in config.outputs for n in m.variables] + [n for n in diagnostic_outputs if n not in booleans]
         bools = [n for n in diagnostic_outputs if n in booleans]
         self.output_names = reals + bools
-        position = {n: i for i, n in enumerate(self.output_names)}
-        self.diagnostic_index = [position[n] for n in diagnostic_outputs]
         self._bind_calls(input_refs, [refs[n] for n in reals], [refs[n] for n in bools])
+        inputs = np.ctypeslib.as_array(self._in_values)
+        self._fills = _input_fills(config.inputs, inputs)
+        inputs[len(inputs) - len(soil_inputs):] = [soil_value[s] for s in soil_inputs]  # constant: written once
+        self._bind_outputs(diagnostic_outputs, reals, bools)
+
+    def _bind_outputs(self, diagnostic_outputs, reals, bools):
+        """The StepResult every step returns, and the in-place maps from the FMU's output buffers into it."""
+        outputs = np.ctypeslib.as_array(self._out_values)
+        self._real_outputs = outputs
+        force, torque = np.zeros(3), np.zeros(3)
+        self._output_maps = [_output_map(self.outputs["force"], outputs[0:3], force),
+                             _output_map(self.outputs["torque"], outputs[3:6], torque)]
+        if bools:  # Booleans come from their own buffer: scatter both kinds into the declared order
+            position = {n: i for i, n in enumerate(diagnostic_outputs)}
+            diagnostics = np.zeros(len(diagnostic_outputs))
+            self._output_maps.append(_diagnostics_gather(
+                diagnostics, [position[n] for n in reals[6:]], outputs[6:], [position[n] for n in bools],
+                np.ctypeslib.as_array(self._bool_values)))
+        else:  # the FMU writes the diagnostics, in their declared order, right after the wrench
+            diagnostics = outputs[6:]
+        self._result = StepResult(Wrench(force, torque), diagnostics)
 
     def _instantiate_fmi2(self, common):
         from ctypes import byref
@@ -468,62 +486,21 @@ class FmuSlave(ContactSlave):
         self._call_names = ("fmi3SetFloat64", "fmi3DoStep", "fmi3GetFloat64", "fmi3GetBoolean")
 
     def _bind_calls(self, input_refs, real_refs, boolean_refs):
-        """Per-step calls on preallocated ctypes buffers: fmpy's setReal/getReal build new arrays on
-        every call, which alone cost more than the 20 us per wheel and step this adapter may add."""
-        from ctypes import byref, c_double, c_uint32
+        """The per-step exchange: the FMU's C functions called directly on preallocated ctypes buffers.
+        fmpy's setReal/getReal build new arrays on every call and its fmi2*/fmi3* wrappers add a Python
+        call each: together several times the FMU's own step."""
+        from ctypes import c_double, c_uint32
 
-        fmu, component = self.fmu, self.fmu.component
+        from fmpy.fmi2 import fmi2Boolean
+        from fmpy.fmi3 import fmi3Boolean
+
         n_in, n_out, n_bool = len(input_refs), len(real_refs), len(boolean_refs)
-        vr_in, vr_out, vr_bool = (c_uint32 * n_in)(*input_refs), (c_uint32 * n_out)(*real_refs), \
-            (c_uint32 * n_bool)(*boolean_refs)
-        self._in_values, out_values = (c_double * n_in)(), (c_double * n_out)()
-        if self.fmi2:
-            from fmpy.fmi2 import fmi2Boolean
-
-            set_real, do_step, get_real, get_bool = fmu.fmi2SetReal, fmu.fmi2DoStep, fmu.fmi2GetReal, fmu.fmi2GetBoolean
-            bool_values = (fmi2Boolean * n_bool)()
-
-            def exchange(t, h):
-                set_real(component, vr_in, n_in, self._in_values)
-                self._call = 1
-                do_step(component, t, h, 1)
-                self._call = 2
-                get_real(component, vr_out, n_out, out_values)
-                return out_values[:]
-
-            def read_booleans():
-                get_bool(component, vr_bool, n_bool, bool_values)
-                return [float(bool(b)) for b in bool_values]
-        else:
-            from fmpy.fmi3 import fmi3Boolean, fmi3Float64
-
-            set_float, do_step, get_float = fmu.fmi3SetFloat64, fmu.fmi3DoStep, fmu.fmi3GetFloat64
-            get_bool = fmu.fmi3GetBoolean
-            bool_values = (fmi3Boolean * n_bool)()
-            flags = [fmi3Boolean() for _ in range(3)]
-            last = fmi3Float64()
-
-            def exchange(t, h):
-                set_float(component, vr_in, n_in, self._in_values, n_in)
-                self._call = 1
-                do_step(component, t, h, fmi3Boolean(True), byref(flags[0]), byref(flags[1]), byref(flags[2]),
-                        byref(last))
-                if flags[1].value:
-                    raise SimulationError(f"FMU {self.name}: fmi3DoStep asked to terminate at t={t:.6g} s")
-                self._call = 2
-                get_float(component, vr_out, n_out, out_values, n_out)
-                return out_values[:]
-
-            def read_booleans():
-                get_bool(component, vr_bool, n_bool, bool_values, n_bool)
-                return [float(b) for b in bool_values]
-        self._exchange = exchange
-        if n_bool:
-            def exchange_with_booleans(t, h):
-                values = exchange(t, h)
-                self._call = 3
-                return values + read_booleans()
-            self._exchange = exchange_with_booleans
+        self._in_values, self._out_values = (c_double * n_in)(), (c_double * n_out)()
+        self._bool_values = ((fmi2Boolean if self.fmi2 else fmi3Boolean) * n_bool)()
+        buffers = ((c_uint32 * n_in)(*input_refs), self._in_values, (c_uint32 * n_out)(*real_refs),
+                   self._out_values, (c_uint32 * n_bool)(*boolean_refs), self._bool_values)
+        self._exchange = _fmi2_exchange(self.fmu, *buffers) if self.fmi2 else _fmi3_exchange(self.fmu, self.name,
+                                                                                              *buffers)
 
     def _log_fmi3(self, environment, status, category, message):
         self.log_message(status, category, message)
@@ -585,57 +562,173 @@ class FmuSlave(ContactSlave):
             self.unzipped = None
 
     # -- stepping ----------------------------------------------------------------------------------
-    def _input_values(self, state, plane):
-        rotation = state.rotation  # body -> world
-        values = []
-        for quantity, m in self.inputs.items():
-            if quantity == "position":
-                values += state.position_m.tolist()
-            elif quantity == "rotation":
-                matrix = rotation.T if m.option == "world_to_body" else rotation
-                values += matrix.reshape(9).tolist()
-            elif quantity == "velocity":
-                v = state.velocity_m_per_s
-                values += (rotation.T @ v if m.frame == "wheel" else v).tolist()
-            elif quantity == "angular_velocity":
-                w = state.angular_velocity_rad_per_s
-                values += (rotation.T @ w if m.frame == "wheel" else w).tolist()
-            elif quantity == "terrain_point":
-                values += plane.point_m.tolist()
-            elif quantity == "terrain_normal":
-                values += plane.normal.tolist()
-            else:  # terrain_height: the surface under the wheel centre
-                values.append(plane.surface_height_m)
-        return values + self.soil_values
-
     def do_step(self, step):
-        t_s, step_s, state = step.t_s, step.step_s, step.state
-        self.time_s = t_s
-        self._call = 0
+        """Inputs written in place into the FMU's buffer, the exchange, outputs mapped in place into the one
+        StepResult this slave returns every step (valid until its next do_step)."""
+        t_s = self.time_s = step.t_s
+        state, plane = step.state, step.plane
         try:
-            self._in_values[:] = self._input_values(state, step.plane)
-            values = self._exchange(t_s, step_s)
+            for fill in self._fills:
+                fill(state, plane)
+            self._exchange(t_s, step.step_s)
         except SimulationError:
             self.initialised = False
             raise
         except Exception as exc:
             self.initialised = False  # a failed instance may only be freed
-            raise SimulationError(f"FMU {self.name} of wheel {self.wheel.wheel_id!r}: {self._call_names[self._call]} "
+            raise SimulationError(f"FMU {self.name} of wheel {self.wheel.wheel_id!r}: {self._failed_call(exc)} "
                                   f"failed at t={t_s:.6g} s: {self.failure_reason or exc}") from None
-        if not math.isfinite(sum(values)):
-            bad = next(n for n, v in zip(self.output_names, values) if not math.isfinite(v))
+        if not all_finite(self._real_outputs):  # Booleans are always finite
+            bad = next(n for n, v in zip(self.output_names, self._real_outputs.tolist()) if not math.isfinite(v))
             raise SimulationError(f"FMU {self.name} of wheel {self.wheel.wheel_id!r}: output {bad!r} is not finite "
                                   f"after {self._call_names[1]} at t={t_s:.6g} s")
-        force = self._to_world(np.array(values[0:3]), self.outputs["force"], state)
-        torque = self._to_world(np.array(values[3:6]), self.outputs["torque"], state)
-        return StepResult(Wrench(force, torque), np.array([values[i] for i in self.diagnostic_index], dtype=float))
+        rotation = state.rotation
+        for map_output in self._output_maps:
+            map_output(rotation)
+        return self._result
 
-    @staticmethod
-    def _to_world(vector, mapping, state):
-        if mapping.frame == "wheel":
-            vector = state.rotation @ vector
-        return -vector if mapping.option == "cut" else vector
+    def _failed_call(self, exc) -> str:
+        """The FMI function a failed FMU call names; anything else failed while the inputs were set."""
+        from fmpy.fmi1 import FMICallException
 
+        return exc.function if isinstance(exc, FMICallException) else self._call_names[0]
+
+
+def _fmi2_exchange(fmu, vr_in, in_values, vr_out, out_values, vr_bool, bool_values):
+    """set inputs, doStep, get outputs (and Booleans), each status checked as fmpy checks it."""
+    from fmpy.fmi1 import FMICallException
+
+    set_real, do_step, get_real, get_bool = fmu.dll.fmi2SetReal, fmu.dll.fmi2DoStep, fmu.dll.fmi2GetReal, \
+        fmu.dll.fmi2GetBoolean
+    component, n_in, n_out, n_bool = fmu.component, len(vr_in), len(vr_out), len(vr_bool)
+
+    def exchange(t, h):
+        status = set_real(component, vr_in, n_in, in_values)
+        if status > _WARNING:
+            raise FMICallException("fmi2SetReal", status)
+        status = do_step(component, t, h, 1)
+        if status > _WARNING:
+            raise FMICallException("fmi2DoStep", status)
+        status = get_real(component, vr_out, n_out, out_values)
+        if status > _WARNING:
+            raise FMICallException("fmi2GetReal", status)
+        if n_bool:
+            status = get_bool(component, vr_bool, n_bool, bool_values)
+            if status > _WARNING:
+                raise FMICallException("fmi2GetBoolean", status)
+    return exchange
+
+
+def _fmi3_exchange(fmu, name, vr_in, in_values, vr_out, out_values, vr_bool, bool_values):
+    from ctypes import pointer
+
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi3 import fmi3Boolean, fmi3Float64
+
+    set_float, do_step, get_float, get_bool = fmu.dll.fmi3SetFloat64, fmu.dll.fmi3DoStep, fmu.dll.fmi3GetFloat64, \
+        fmu.dll.fmi3GetBoolean
+    component, n_in, n_out, n_bool = fmu.component, len(vr_in), len(vr_out), len(vr_bool)
+    event, terminate, early = (pointer(fmi3Boolean()) for _ in range(3))
+    last = pointer(fmi3Float64())
+
+    def exchange(t, h):
+        status = set_float(component, vr_in, n_in, in_values, n_in)
+        if status > _WARNING:
+            raise FMICallException("fmi3SetFloat64", status)
+        status = do_step(component, t, h, True, event, terminate, early, last)
+        if status > _WARNING:
+            raise FMICallException("fmi3DoStep", status)
+        if terminate.contents.value:
+            raise SimulationError(f"FMU {name}: fmi3DoStep asked to terminate at t={t:.6g} s")
+        status = get_float(component, vr_out, n_out, out_values, n_out)
+        if status > _WARNING:
+            raise FMICallException("fmi3GetFloat64", status)
+        if n_bool:
+            status = get_bool(component, vr_bool, n_bool, bool_values, n_bool)
+            if status > _WARNING:
+                raise FMICallException("fmi3GetBoolean", status)
+    return exchange
+
+
+# FMU input slots filled from the contact plane: its values' slice per quantity
+_PLANE_SLICES = {"terrain_point": 0, "terrain_normal": 3, "terrain_height": 6}
+
+
+def _input_fills(inputs, buffer):
+    """Per mapped quantity, an in-place write of the state (or contact plane) into its slice of the FMU's
+    input buffer, in the mapping's frame; adjacent plane quantities are copied as one slice."""
+    fills, plane_runs, offset = [], [], 0
+    for m in inputs:
+        size = _SIZES[m.quantity]
+        if m.quantity in _PLANE_SLICES:
+            start = _PLANE_SLICES[m.quantity]
+            if plane_runs and plane_runs[-1][1] == offset and plane_runs[-1][3] == start:
+                first, _, source, _ = plane_runs.pop()
+                plane_runs.append((first, offset + size, source, start + size))
+            else:
+                plane_runs.append((offset, offset + size, start, start + size))
+        else:
+            fills.append(_state_fill(m, buffer[offset:offset + size]))
+        offset += size
+    return fills + [_plane_fill(buffer[a:b], c, d) for a, b, c, d in plane_runs]
+
+
+def _state_fill(m, target):
+    if m.quantity == "position":
+        def fill(state, plane):
+            target[:] = state.position_m
+    elif m.quantity == "rotation":
+        target = target.reshape(3, 3)
+        if m.option == "world_to_body":
+            def fill(state, plane):
+                target[...] = state.rotation.T
+        else:
+            def fill(state, plane):
+                target[...] = state.rotation
+    else:
+        attribute = "velocity_m_per_s" if m.quantity == "velocity" else "angular_velocity_rad_per_s"
+        if m.frame == "wheel":
+            def fill(state, plane):
+                np.matmul(state.rotation.T, getattr(state, attribute), out=target)
+        else:
+            def fill(state, plane):
+                target[:] = getattr(state, attribute)
+    return fill
+
+
+def _plane_fill(target, start, stop):
+    def fill(state, plane):
+        target[:] = plane.values[start:stop]
+    return fill
+
+
+def _output_map(mapping, source, target):
+    """FMU output ``source`` (its frame and sign) -> ``target``: world frame, acting on the wheel."""
+    wheel_frame, cut = mapping.frame == "wheel", mapping.option == "cut"
+    if wheel_frame and cut:
+        def map_output(rotation):
+            np.matmul(rotation, source, out=target)
+            np.negative(target, out=target)
+    elif wheel_frame:
+        def map_output(rotation):
+            np.matmul(rotation, source, out=target)
+    elif cut:
+        def map_output(rotation):
+            np.negative(source, out=target)
+    else:
+        def map_output(rotation):
+            target[:] = source
+    return map_output
+
+
+def _diagnostics_gather(diagnostics, real_positions, reals, boolean_positions, booleans):
+    """Real and Boolean (as 0/1) FMU outputs into ``diagnostics`` at their declared positions."""
+    real_positions, boolean_positions = np.array(real_positions, dtype=int), np.array(boolean_positions, dtype=int)
+
+    def map_output(rotation):
+        diagnostics[real_positions] = reals
+        diagnostics[boolean_positions] = booleans != 0
+    return map_output
 
 
 # -- `cosim info FILE.fmu` ---------------------------------------------------------------------------
