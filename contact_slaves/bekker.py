@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cosim.contract import CONTACT_PLANE, WRENCH_SIZE, Diagnostic, SlaveInfo, StepResult, Wrench
+from cosim.contract import CONTACT_PLANE, WRENCH_SIZE, Diagnostic, SlaveInfo, StepResult
 from cosim.slave import ContactSlave
 from cosim.terrain import SoilParameters
 from cosim._jit import njit
@@ -278,13 +278,21 @@ def bekker_wheel_step(centre, rotation, velocity, omega, plane, p):
     entry angle (the order of BekkerSlave.info.diagnostics). One array out: each array a compiled function
     returns costs a boxing (about 1 us), more than the arithmetic of most steps.
     """
-    out = np.zeros(WRENCH_SIZE + BEKKER_DIAGNOSTICS)
+    out = np.empty(WRENCH_SIZE + BEKKER_DIAGNOSTICS)
+    bekker_wheel_step_into(centre, rotation, velocity, omega, plane, p, out)
+    return out
+
+
+@njit
+def bekker_wheel_step_into(centre, rotation, velocity, omega, plane, p, out):
+    """bekker_wheel_step written into ``out`` (13 floats): the slave's per-step form, nothing boxed."""
+    out[:] = 0.0
     radius = p[P_RADIUS]
     axle = np.ascontiguousarray(rotation[:, 1])
     sinkage, e_x, e_z, v_forward, v_normal, v_lateral, spin = contact_kinematics(centre, axle, velocity, omega,
                                                                                  radius, plane)
     if sinkage <= 0.0:
-        return out
+        return
     slip, speed, mobilization, travel = rolling_state(spin, v_forward, p)
     pull, load, resist, theta1, theta2 = arc_forces(sinkage, slip, mobilization, travel, p)
     thrust, grouser_torque = grouser_forces(sinkage, rotation, e_x, e_z, slip, theta1, theta2, mobilization, p)
@@ -293,7 +301,6 @@ def bekker_wheel_step(centre, rotation, velocity, omega, plane, p):
     out[0:3], out[3:6] = local_to_world_wrench(e_x, e_z, axle, pull + thrust, load, lateral,
                                                -(resist + grouser_torque), radius - 0.5 * sinkage)
     store_diagnostics(out[WRENCH_SIZE:], sinkage, slip, load, contact_length * p[P_WIDTH], pull, thrust, theta1)
-    return out
 
 
 class BekkerSlave(ContactSlave):
@@ -327,9 +334,11 @@ class BekkerSlave(ContactSlave):
                       unit_weight_N_per_m3=soil.density_kg_per_m3 * wheel.gravity_m_per_s2,
                       b_is_patch=1.0 if p.characteristic_width == "patch" else 0.0)
         self.packed = np.array([values[name] for name in PACKED_PARAMETERS], dtype=float)
+        self._out = np.zeros(WRENCH_SIZE + BEKKER_DIAGNOSTICS)
+        self._result = StepResult.over(self._out)  # the same result every step, its values written in place
 
     def do_step(self, step):
         state = step.state
-        out = bekker_wheel_step(state.position_m, state.rotation, state.velocity_m_per_s,
-                                state.angular_velocity_rad_per_s, step.plane.values, self.packed)
-        return StepResult(Wrench(out[0:3], out[3:WRENCH_SIZE]), out[WRENCH_SIZE:])
+        bekker_wheel_step_into(state.position_m, state.rotation, state.velocity_m_per_s,
+                               state.angular_velocity_rad_per_s, step.plane.values, self.packed, self._out)
+        return self._result

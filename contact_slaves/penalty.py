@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cosim.contract import CONTACT_PLANE, WRENCH_SIZE, Diagnostic, SlaveInfo, StepResult, Wrench
+from cosim.contract import CONTACT_PLANE, WRENCH_SIZE, Diagnostic, SlaveInfo, StepResult
 from cosim.slave import ContactSlave
 
 from cosim._jit import njit
@@ -98,7 +98,15 @@ def penalty_wheel_step(centre, rotation, velocity, omega, plane, step_s, p):
 
     ``plane`` is ContactPlane.values, ``p`` packed as PACKED_PARAMETERS; one array out (see bekker_wheel_step).
     """
-    out = np.zeros(WRENCH_SIZE + PENALTY_DIAGNOSTICS)
+    out = np.empty(WRENCH_SIZE + PENALTY_DIAGNOSTICS)
+    penalty_wheel_step_into(centre, rotation, velocity, omega, plane, step_s, p, out)
+    return out
+
+
+@njit
+def penalty_wheel_step_into(centre, rotation, velocity, omega, plane, step_s, p, out):
+    """penalty_wheel_step written into ``out`` (10 floats): the slave's per-step form, nothing boxed."""
+    out[:] = 0.0
     diagnostics = out[WRENCH_SIZE:]
     radius = p[P_RADIUS]
     axle = np.ascontiguousarray(rotation[:, 1])
@@ -110,14 +118,13 @@ def penalty_wheel_step(centre, rotation, velocity, omega, plane, step_s, p):
     diagnostics[0] = max(sinkage, 0.0)
     diagnostics[1] = slip_ratio(spin, radius, v_forward, p[P_EPS])
     if normal == 0.0:
-        return out
+        return
     v_tangential, lever = rim_point_velocity(velocity, omega, e_z, sinkage, radius)
     friction = linearly_implicit_friction(normal, v_tangential, p[P_MU], p[P_V_REG], step_s, p[P_RIM_MASS])
     diagnostics[2] = normal
     diagnostics[3] = math.sqrt(friction[0] ** 2 + friction[1] ** 2 + friction[2] ** 2)
     out[0:3] = normal * e_z + friction
     out[3:6] = cross3(lever, friction)
-    return out
 
 
 # the diagnostics of the penalty and rigid tiers
@@ -146,9 +153,12 @@ class PenaltySlave(ContactSlave):
                       slip_speed_eps_m_per_s=p.slip_speed_eps_m_per_s, prediction_steps=p.prediction_steps,
                       rim_mass_kg=wheel.mass_kg / 3.0)
         self.packed = np.array([values[name] for name in PACKED_PARAMETERS], dtype=float)
+        self._out = np.zeros(WRENCH_SIZE + PENALTY_DIAGNOSTICS)
+        self._result = StepResult.over(self._out)  # the same result every step, its values written in place
 
     def do_step(self, step):
         state = step.state
-        out = penalty_wheel_step(state.position_m, state.rotation, state.velocity_m_per_s,
-                                 state.angular_velocity_rad_per_s, step.plane.values, step.step_s, self.packed)
-        return StepResult(Wrench(out[0:3], out[3:WRENCH_SIZE]), out[WRENCH_SIZE:])
+        penalty_wheel_step_into(state.position_m, state.rotation, state.velocity_m_per_s,
+                                state.angular_velocity_rad_per_s, step.plane.values, step.step_s, self.packed,
+                                self._out)
+        return self._result

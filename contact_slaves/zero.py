@@ -4,5 +4,8 @@ from cosim.slave import ContactSlave
 
 
 class ZeroSlave(ContactSlave):
+    def __init__(self):
+        self._result = StepResult(Wrench())  # the same (zero) result every step
+
     def do_step(self, step):
-        return StepResult(Wrench())
+        return self._result

@@ -341,6 +341,12 @@ class StepResult:
     diagnostics: np.ndarray = field(default_factory=_empty_diagnostics)
     terrain_changes: dict[str, np.ndarray] = field(default_factory=dict)
 
+    @classmethod
+    def over(cls, values: np.ndarray) -> "StepResult":
+        """A result whose wrench and diagnostics are views of one float64 buffer [force 3, torque 3, diagnostics]:
+        a slave makes it once and writes each step's values into the buffer (no allocation per step)."""
+        return cls(Wrench(values[0:3], values[3:WRENCH_SIZE]), values[WRENCH_SIZE:])
+
     def to_bytes(self) -> bytes:
         diagnostics = np.ascontiguousarray(self.diagnostics, dtype="<f8")
         parts = [struct.pack("<4sHH", b"RCSR", CONTRACT_VERSION, 0), _f8(self.wrench.to_array(), WRENCH_SIZE),

@@ -13,9 +13,18 @@ One communication (macro) step n, t_n = t0 + n*h (integer counter, never accumul
 The master owns the integration loop (Exudyn's solver) and calls ``macro_step(n)`` at every t_n; the
 orchestrator owns time, the terrain, the slaves and the observers. After the run (also a failed one) every
 slave's ``end()`` and then the master's ``end()`` are called, and the observers are closed.
+
+Per-step cost: the loop is what a 1 kHz co-simulation pays on top of the multibody solver, so a macro step
+allocates nothing it can reuse and calls observers only on the steps they ask for: an observer may declare
+``every_n_steps`` (default 1) and is then called at n = 0, every_n_steps, 2 every_n_steps, ... and at the final
+step n_steps. Python's cyclic garbage collector is paused for the run (set-up objects frozen first) and
+collects the youngest generation between steps every ``GC_EVERY_STEPS`` steps, so that a collection never
+lands inside a step at random (benchmarks/bench_overhead.py measures the jitter).
 """
 from __future__ import annotations
 
+import gc
+from contextlib import contextmanager
 from typing import Protocol, Sequence
 
 import numpy as np
@@ -45,10 +54,56 @@ class Master(Protocol):
 
 
 class Observer(Protocol):
+    # optional: ``every_n_steps: int`` (default 1), the steps it is called on (and always the final one)
+
     def on_step(self, n: int, t_s: float, states: Sequence[WheelState], results: Sequence[StepResult],
                 master: Master) -> None: ...
 
     def close(self, error: BaseException | None) -> None: ...
+
+
+GC_EVERY_STEPS = 1000  # young-generation collections between steps: bounded memory, no collection mid-step
+
+
+@contextmanager
+def garbage_collected_between_steps():
+    """Pause automatic collection for a run: freeze what set-up made (never scanned again), restore after."""
+    was_enabled = gc.isenabled()
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
+        if was_enabled:
+            gc.enable()
+
+
+class _ObserverSchedule:
+    """Which observers are due at step n; on the steps nobody is due the loop pays one integer comparison."""
+
+    def __init__(self, observers, n_steps: int):
+        self.n_steps = n_steps
+        self.entries = []
+        for observer in observers:
+            every = getattr(observer, "every_n_steps", 1)
+            if not isinstance(every, int) or every < 1:
+                raise ValueError(f"observer {type(observer).__name__}: every_n_steps must be an integer >= 1, "
+                                 f"got {every!r}")
+            self.entries.append((every, observer.on_step))
+        self.periods = sorted({every for every, _ in self.entries})
+        self.next_due = 0 if self.entries else n_steps + 1
+
+    def due(self, n: int) -> list:
+        """The on_step methods due at step n, in the observers' order; moves next_due past n."""
+        final = n >= self.n_steps
+        calls = [on_step for every, on_step in self.entries if final or n % every == 0]
+        if final or not self.periods:
+            self.next_due = self.n_steps + 1
+        else:
+            self.next_due = min(min((n // every + 1) * every for every in self.periods), self.n_steps)
+        return calls
 
 
 class FixedStepOrchestrator:
@@ -61,9 +116,14 @@ class FixedStepOrchestrator:
         self.observers = list(observers)
         self.last_results: list[StepResult] = []
         self.steps_done = 0
+        self.finished = False  # the final state t_N observed
 
     def time(self, n: int) -> float:
         return self.t0_s + n * self.step_s
+
+    def time_of_last_step(self) -> float:
+        """The time of the state last stepped (t_N after a finished run): what the terrain was last made for."""
+        return self.time(self.n_steps if self.finished else max(self.steps_done - 1, 0))
 
     def run(self) -> None:
         error = None
@@ -71,8 +131,11 @@ class FixedStepOrchestrator:
             for proxy, spec in zip(self.slaves, self.master.wheel_specs()):
                 proxy.setup(spec, self.terrain)
                 proxy.start(self.t0_s)
-            self.master.advance(self.t0_s, self.step_s, self.n_steps, self.macro_step)
+            self._prepare_step()
+            with garbage_collected_between_steps():
+                self.master.advance(self.t0_s, self.step_s, self.n_steps, self.macro_step)
             self._observe(self.n_steps, self.master.wheel_states(self.time(self.n_steps)), self.last_results)
+            self.finished = True
         except SolverError as exc:
             error = SimulationError(f"{exc}; {self.divergence_hint()}")
             raise error from None
@@ -98,16 +161,27 @@ class FixedStepOrchestrator:
                 f"is probably too stiff for the step h = {self.step_s:g} s: lower its stiffness "
                 f"({proxy.info.stiffness_parameter or 'contact parameters'}) or simulation.communication_step_s")
 
+    def _prepare_step(self) -> None:
+        """What every macro step reuses: the slaves' step methods, the terrain's extent, the observer schedule."""
+        self._steps = [proxy.do_step for proxy in self.slaves]
+        tr = self.terrain
+        self._extent = (tr.x_min_m, tr.x_max_m, tr.y_min_m, tr.y_max_m)
+        self._schedule = _ObserverSchedule(self.observers, self.n_steps)
+
     def macro_step(self, n: int) -> None:
-        t = self.time(n)
+        t = self.t0_s + n * self.step_s
         if PENDING.signal_name is not None:  # SIGINT/SIGTERM noted by cosim.interrupt: stop here, in plain Python
             raise PENDING.stop(t)
         states = self.master.wheel_states(t)
         self._check_on_terrain(states, t)
-        results = [proxy.do_step(t, self.step_s, state) for proxy, state in zip(self.slaves, states)]
+        h = self.step_s
+        results = [step(t, h, state) for step, state in zip(self._steps, states)]
         self.terrain.commit()
         self.master.apply_wrenches([r.wrench for r in results])
-        self._observe(n, states, results)
+        if n == self._schedule.next_due:
+            self._observe(n, states, results)
+        if n % GC_EVERY_STEPS == 0:
+            gc.collect(0)
         self.last_results = results
         self.steps_done = n + 1
 
@@ -125,15 +199,14 @@ class FixedStepOrchestrator:
 
     def _observe(self, n, states, results):
         t = self.time(n)
-        for observer in self.observers:
-            observer.on_step(n, t, states, results, self.master)
+        for on_step in self._schedule.due(n):
+            on_step(n, t, states, results, self.master)
 
     def _check_on_terrain(self, states, t):
+        x_min, x_max, y_min, y_max = self._extent
         for state in states:
             x, y = state.position_m[0], state.position_m[1]
-            if not self.terrain.contains(x, y):
-                tr = self.terrain
+            if not (x_min <= x <= x_max and y_min <= y <= y_max):
                 raise SimulationError(
                     f"wheel {state.wheel_id!r} left the terrain extent at t={t:.6g} s: centre at x={x:.4g} m, "
-                    f"y={y:.4g} m; terrain spans x in [{tr.x_min_m:.4g}, {tr.x_max_m:.4g}] m, "
-                    f"y in [{tr.y_min_m:.4g}, {tr.y_max_m:.4g}] m")
+                    f"y={y:.4g} m; terrain spans x in [{x_min:.4g}, {x_max:.4g}] m, y in [{y_min:.4g}, {y_max:.4g}] m")

@@ -32,7 +32,7 @@ class CsvRecorder:
                  every_n_steps: int = 1, flush_every_rows: int = 50):
         self.path = str(path)
         self.n_steps = n_steps
-        self.every = max(1, int(every_n_steps))
+        self.every = self.every_n_steps = max(1, int(every_n_steps))  # the orchestrator calls on_step only then
         self.flush_every = flush_every_rows
         self.wheel_ids = list(wheel_ids)
         self.extra = {w: tuple(d for d in diagnostic_names.get(w, ()) if d not in STANDARD_DIAGNOSTICS)
@@ -124,6 +124,7 @@ class ProgressBar:
         self.width = width
         self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
         self._next_percent = 0
+        self.every_n_steps = max(1, n_steps // 100)  # one call per percent: the orchestrator skips the others
         self._clock = clock
         self._start = clock()
         self._first = None  # (n, wall) after the first step: the estimate leaves out its set-up and compilation

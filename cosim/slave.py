@@ -22,11 +22,11 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
-from .contract import (CONTACT_PLANE, INITIAL_HEIGHT_LAYER, TERRAIN_WINDOW, ContactPlane, SlaveInfo, StepInput,
-                       StepResult, TerrainWindow, WheelSpec, WheelState)
+from .contract import (CONTACT_PLANE, INITIAL_HEIGHT_LAYER, PLANE_SIZE, TERRAIN_WINDOW, ContactPlane, SlaveInfo,
+                       StepInput, StepResult, TerrainWindow, WheelSpec, WheelState)
 from ._jit import njit
 from .errors import SimulationError
-from .terrain import contact_plane, footprint_window
+from .terrain import contact_plane_into, footprint_window
 
 
 @njit
@@ -50,6 +50,13 @@ def all_finite(values) -> bool:
         if not math.isfinite(value):
             return False
     return True
+
+
+_VECTOR = (3,)
+
+
+def _serve_nothing(step, state) -> None:
+    """A slave of terrain need "none" gets the state only."""
 
 
 class LifecycleError(RuntimeError):
@@ -114,6 +121,7 @@ class SlaveProxy:
         self.info: SlaveInfo = slave.info
         self.diagnostic_names = self.info.diagnostic_names
         self._n_diagnostics = len(self.diagnostic_names)
+        self._diagnostics_shape = (self._n_diagnostics,)
         self._layer_names = self.info.layer_names
         self._changeable = frozenset(self._layer_names) - {INITIAL_HEIGHT_LAYER}
 
@@ -142,24 +150,52 @@ class SlaveProxy:
     def start(self, t0_s: float) -> None:
         self._require("start", _SET_UP)
         self.slave.start(t0_s)
+        self._prepare_step(t0_s)
         self.phase = _STARTED
 
+    def _prepare_step(self, t0_s: float) -> None:
+        """What every step reuses: one StepInput (its plane values filled in place) and the serving function."""
+        need = self.info.terrain
+        self._input = StepInput(t0_s, 0.0, None)
+        if need == CONTACT_PLANE:
+            self._input.plane = ContactPlane(np.zeros(PLANE_SIZE))
+            self._serve = self._serve_plane
+        elif need == TERRAIN_WINDOW:
+            self._serve = self._serve_window
+        else:
+            self._serve = _serve_nothing
+
     def do_step(self, t_s: float, step_s: float, state: WheelState) -> StepResult:
-        self._require("do_step", _STARTED)
-        terrain_need = self.info.terrain
-        plane = self._plane(state) if terrain_need == CONTACT_PLANE else None
-        window = self._window(state) if terrain_need == TERRAIN_WINDOW else None
-        result = self.slave.do_step(StepInput(t_s, step_s, state, plane, window))
-        self._check(result, t_s, window)
+        """The slave's step at t_s: serve its terrain, step it, check and stage its result.
+
+        The StepInput is the same object every step (valid during the call: a slave keeps copies, not it)."""
+        if self.phase != _STARTED:
+            self._require("do_step", _STARTED)
+        step = self._input
+        step.t_s, step.step_s, step.state = t_s, step_s, state
+        self._serve(step, state)
+        result = self.slave.do_step(step)
+        self._check(result, t_s)
         if result.terrain_changes:
-            self._stage(result.terrain_changes, window, t_s)
+            self._stage(result.terrain_changes, step.window, t_s)
         return result
 
     # -- terrain served ----------------------------------------------------------------------------------
+    def _serve_plane(self, step: StepInput, state: WheelState) -> None:
+        w, tr = self.wheel, self.terrain
+        contact_plane_into(state.position_m, state.rotation, w.radius_m, w.width_m, tr.heights, tr.x_min_m,
+                           tr.y_min_m, tr.spacing_m, step.plane.values)
+
+    def _serve_window(self, step: StepInput, state: WheelState) -> None:
+        step.window = self._window(state)
+
     def _plane(self, state: WheelState) -> ContactPlane:
-        c, a, tr, w = state.position_m, state.rotation[:, 1], self.terrain, self.wheel
-        return ContactPlane(contact_plane(c[0], c[1], c[2], a[0], a[1], a[2], w.radius_m, w.width_m, tr.heights,
-                                          tr.x_min_m, tr.y_min_m, tr.spacing_m))
+        """The contact plane under the wheel in ``state`` (a new one; the step fills its own in place)."""
+        plane = ContactPlane(np.zeros(PLANE_SIZE))
+        w, tr = self.wheel, self.terrain
+        contact_plane_into(state.position_m, state.rotation, w.radius_m, w.width_m, tr.heights, tr.x_min_m,
+                           tr.y_min_m, tr.spacing_m, plane.values)
+        return plane
 
     def _window(self, state: WheelState) -> TerrainWindow:
         c, a, tr = state.position_m, state.rotation[:, 1], self.terrain
@@ -171,20 +207,28 @@ class SlaveProxy:
                              tr.window(i0, i1, j0, j1, self._layer_names))
 
     # -- what comes back ---------------------------------------------------------------------------------
-    def _check(self, result: StepResult, t_s: float, window) -> None:
+    def _check(self, result: StepResult, t_s: float) -> None:
+        """Shapes, then finiteness in one compiled pass; the messages are built only for a bad result."""
         wrench = result.wrench
-        force, torque = wrench.force_N, wrench.torque_Nm
-        if force.shape != (3,) or torque.shape != (3,):
+        force, torque, diagnostics = wrench.force_N, wrench.torque_Nm, result.diagnostics
+        if force.shape != _VECTOR or torque.shape != _VECTOR or diagnostics.shape != self._diagnostics_shape:
+            self._refuse_shapes(force, torque, diagnostics, t_s)
+        if not finite_sum(force, torque, diagnostics):
+            self._refuse_non_finite(wrench, diagnostics, t_s)
+        if result.terrain_changes and not self.info.deforms_terrain:
+            raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} returned terrain changes "
+                                  f"at t={t_s:.6g} s but does not declare deforms_terrain")
+
+    def _refuse_shapes(self, force, torque, diagnostics, t_s: float) -> None:
+        if force.shape != _VECTOR or torque.shape != _VECTOR:
             raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} returned a wrench of "
                                   f"shapes {force.shape} and {torque.shape} at t={t_s:.6g} s; expected (3,) and (3,)")
-        diagnostics = result.diagnostics
-        if diagnostics.shape != (self._n_diagnostics,):
-            raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} returned "
-                                  f"diagnostics of shape {diagnostics.shape} at t={t_s:.6g} s; it declares "
-                                  f"{self._n_diagnostics}: {', '.join(self.diagnostic_names)}")
-        if finite_sum(force, torque, diagnostics):
-            return self._check_changes(result, t_s)
-        if not math.isfinite(sum(force.tolist()) + sum(torque.tolist())):
+        raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} returned "
+                              f"diagnostics of shape {diagnostics.shape} at t={t_s:.6g} s; it declares "
+                              f"{self._n_diagnostics}: {', '.join(self.diagnostic_names)}")
+
+    def _refuse_non_finite(self, wrench, diagnostics, t_s: float) -> None:
+        if not math.isfinite(sum(wrench.force_N.tolist()) + sum(wrench.torque_Nm.tolist())):
             raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} returned a "
                                   f"non-finite wrench {wrench.to_array().tolist()} at t={t_s:.6g} s")
         bad = np.flatnonzero(~np.isfinite(diagnostics))
@@ -194,11 +238,6 @@ class SlaveProxy:
                                   f"{self.diagnostic_names[k]}={diagnostics[k]} at t={t_s:.6g} s")
         raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} returned a wrench and "
                               f"diagnostics whose sum overflows at t={t_s:.6g} s")
-
-    def _check_changes(self, result: StepResult, t_s: float) -> None:
-        if result.terrain_changes and not self.info.deforms_terrain:
-            raise SimulationError(f"contact slave {self.kind!r} of wheel {self.wheel_id!r} returned terrain changes "
-                                  f"at t={t_s:.6g} s but does not declare deforms_terrain")
 
     def _stage(self, changes: dict, window: TerrainWindow, t_s: float) -> None:
         shape = window.shape

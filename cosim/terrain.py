@@ -129,6 +129,21 @@ def contact_plane(cx, cy, cz, ax, ay, az, radius, width, heights, x_min, y_min, 
     normal, a point of it (the mean surface point under the contact), the height of the surface under the
     centre and the number of rim samples in contact (0: the plane is the surface under the centre).
     """
+    plane = np.empty(8)
+    _fill_contact_plane(cx, cy, cz, ax, ay, az, radius, width, heights, x_min, y_min, spacing, plane)
+    return plane
+
+
+@njit
+def contact_plane_into(position, rotation, radius, width, heights, x_min, y_min, spacing, plane):
+    """contact_plane of a wheel at ``position`` turned by ``rotation`` (axle: its column 1), written into
+    ``plane`` (8 floats): the proxy's per-step form, no array made or unpacked in Python."""
+    _fill_contact_plane(position[0], position[1], position[2], rotation[0, 1], rotation[1, 1], rotation[2, 1],
+                        radius, width, heights, x_min, y_min, spacing, plane)
+
+
+@njit
+def _fill_contact_plane(cx, cy, cz, ax, ay, az, radius, width, heights, x_min, y_min, spacing, plane):
     h0, nx, ny, nz = bilinear_surface(heights, x_min, y_min, spacing, cx, cy)
     dx, dy, dz, _ = _down_in_wheel_plane(ax, ay, az, nx, ny, nz)
     # forward direction in the wheel plane: axle x up
@@ -160,11 +175,9 @@ def contact_plane(cx, cy, cz, ax, ay, az, radius, width, heights, x_min, y_min, 
         px, py, pz = sx / wsum, sy / wsum, sz / wsum
     else:
         px, py, pz = cx, cy, h0
-    plane = np.empty(8)
     plane[0], plane[1], plane[2] = px, py, pz
     plane[3], plane[4], plane[5] = nx, ny, nz
     plane[6], plane[7] = h0, count
-    return plane
 
 
 @njit

@@ -247,6 +247,7 @@ class PlausibilityGuard:
         self.warnings: list[str] = list(initial_warnings)
         self._warned: set[tuple[str, str]] = set()
         self._log = logging.getLogger("cosim")
+        self.every_n_steps = CHECK_EVERY_STEPS  # the orchestrator calls it on these steps (and the final one)
 
     def on_step(self, n, t_s, states, results, master) -> None:
         if n % CHECK_EVERY_STEPS:

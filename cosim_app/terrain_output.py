@@ -15,6 +15,8 @@ import numpy as np
 
 from cosim.errors import OutputError
 
+_TRACK_EVERY_STEPS = 50  # the wheel tracks for the plot: no need to look every step
+
 
 class TerrainSnapshots:
     """Observer: saves the shared terrain at the start, periodically, and at the end."""
@@ -22,6 +24,10 @@ class TerrainSnapshots:
     def __init__(self, terrain, out_dir, n_steps: int, every_n_steps: int = 0, t0_s: float = 0.0):
         self.terrain, self.out = terrain, Path(out_dir)
         self.n_steps, self.every = n_steps, int(every_n_steps)
+        # called on the steps it samples the tracks (every 50th) or saves; the time of the last step the
+        # terrain saw comes from ``time_now`` (set by the run), else from the last call
+        self.every_n_steps = math.gcd(_TRACK_EVERY_STEPS, self.every) if self.every else _TRACK_EVERY_STEPS
+        self.time_now = None
         self.last_time_s = t0_s
         self._tracks: dict[str, _TrackSums] = {}
         self.files: list[str] = []
@@ -40,7 +46,7 @@ class TerrainSnapshots:
 
     def on_step(self, n, t_s, states, results, master):
         self.last_time_s = t_s
-        if n % 50 == 0 or n == self.n_steps:  # the wheel tracks for the plot; no need to look every step
+        if n % _TRACK_EVERY_STEPS == 0 or n == self.n_steps:  # the wheel tracks for the plot
             for state in states:
                 self._tracks.setdefault(state.wheel_id, _TrackSums()).add(state.position_m[0], state.position_m[1])
         if self.every and n and n % self.every == 0 and n != self.n_steps:  # the end has its own file
@@ -50,6 +56,8 @@ class TerrainSnapshots:
         return {wheel_id: sums.track() for wheel_id, sums in self._tracks.items()}
 
     def close(self, error):
+        if self.time_now is not None:
+            self.last_time_s = self.time_now()
         self.save("terrain_end.npz", self.last_time_s)
 
     def plot(self) -> list[str]:

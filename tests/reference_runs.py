@@ -68,11 +68,12 @@ class _Capture:
 
 
 def diagnostic_values(result) -> np.ndarray:
-    """The diagnostics of one StepResult in the slave's declared order, as float64."""
+    """The diagnostics of one StepResult in the slave's declared order, as a float64 copy (a slave may write the
+    next step's values into the same buffer)."""
     diagnostics = result.diagnostics
     if isinstance(diagnostics, dict):
         return np.array(list(diagnostics.values()), dtype=float)
-    return np.asarray(diagnostics, dtype=float)
+    return np.array(diagnostics, dtype=float)
 
 
 def run_case(case: str) -> dict[str, np.ndarray]:

@@ -11,7 +11,7 @@ from contact_slaves.bekker import (PACKED_PARAMETERS, BekkerParameters, BekkerSl
                                    wheel_arc_forces)
 from cosim.contract import CONTACT_PLANE, ContactPlane, SlaveInfo, StepResult, WheelSpec, WheelState, Wrench
 from cosim.slave import ContactSlave, SlaveProxy
-from cosim.terrain import flat_terrain, ramp_terrain
+from cosim.terrain import contact_plane, flat_terrain, ramp_terrain
 from cosim_app.config import soil_presets
 
 from conftest import flat_rover
@@ -218,3 +218,41 @@ def test_wheel_above_the_plane_gets_nothing():
     out = bekker_wheel_step(np.array([0.0, 0.0, R + 0.01]), np.eye(3), np.array([0.1, 0, 0]), np.array([0.0, 1.0, 0.0]),
                             plane, slave.packed)
     assert out.shape == (6 + len(BekkerSlave.info.diagnostics),) and not out.any()  # wrench 6, then diagnostics
+
+
+def test_the_slave_result_written_in_place_is_a_fresh_evaluation_every_step():
+    """The Bekker slave returns the same StepResult every step, its buffer rewritten: a step out of contact after
+    one in contact must read all zeros (nothing left over), and a step in contact the same as a fresh slave."""
+    terrain = flat_terrain((0.0, 2.0), (-0.5, 0.5), 0.01)
+    proxy = SlaveProxy("w", BekkerSlave())
+    proxy.setup(WheelSpec("w", R, B, 2.0, 0, 0.0, 25.0, 1.62), terrain)  # as stepped() sets it up
+    proxy.start(0.0)
+
+    def state(z, omega_y):
+        return WheelState("w", 0.0, np.array([1.0, 0.0, z]), np.eye(3), np.array([0.1, 0.0, 0.0]),
+                          np.array([0.0, omega_y, 0.0]))
+
+    loaded = proxy.do_step(0.0, 1e-3, state(R - 0.02, 1.0))
+    kept = loaded.wrench.to_array(), loaded.diagnostics.copy()
+    assert kept[0][2] > 10.0 and kept[1][0] == pytest.approx(0.02)
+    proxy.slave._out[:] = np.nan  # whatever the buffer held, the next step overwrites all of it
+    airborne = proxy.do_step(1e-3, 1e-3, state(R + 0.05, 1.0))
+    assert airborne is loaded and airborne.wrench.to_array().tolist() == [0.0] * 6
+    assert airborne.diagnostics.tolist() == [0.0] * len(BekkerSlave.info.diagnostics)
+    again = proxy.do_step(2e-3, 1e-3, state(R - 0.02, 1.0))
+    fresh = stepped(BekkerSlave(), terrain, (1.0, 0.0, R - 0.02), (0.1, 0.0, 0.0), (0.0, 1.0, 0.0))
+    assert again.wrench.to_array().tolist() == kept[0].tolist() == fresh.wrench.to_array().tolist()
+
+
+def test_the_plane_served_in_place_follows_the_wheel_from_step_to_step():
+    terrain = ramp_terrain((0.0, 4.0), (-0.2, 0.2), 0.01, RAMP_START_M, RAMP_DEG)
+    proxy = SlaveProxy("w", PlaneRecorder())
+    proxy.setup(WheelSpec("w", R, B, 2.0, 0, 0.0, 25.0, 1.62), terrain)
+    proxy.start(0.0)
+    for n, (x, depth) in enumerate([(0.5, 0.01), (2.0, 0.02), (1.02, 0.005)]):
+        centre = on_ramp(x, depth) if x > RAMP_START_M else (x, 0.0, R - depth)
+        proxy.do_step(n * 1e-3, 1e-3, WheelState("w", 0.0, np.array(centre), np.eye(3), np.zeros(3), np.zeros(3)))
+        expected = contact_plane(*centre, 0.0, 1.0, 0.0, R, B, terrain.heights, terrain.x_min_m, terrain.y_min_m,
+                                 terrain.spacing_m)
+        assert proxy.slave.planes[-1].values.tolist() == expected.tolist()
+    assert len({tuple(p.values) for p in proxy.slave.planes}) == 3

@@ -2,6 +2,8 @@
 commit, lifecycle."""
 from __future__ import annotations
 
+import gc
+
 import numpy as np
 import pytest
 
@@ -199,3 +201,77 @@ def test_every_end_is_called_when_the_run_fails(failure):
     assert [entry for entry in log if entry[0] == "slave.end"] == [("slave.end", "a"), ("slave.end", "b")]
     assert master.ended == 1 and log[-2:] == [("master.end", None), ("observer.close", None)]
     assert isinstance(observer.error, expected)
+
+
+# -- observers on their own steps, the collector between steps ------------------------------------------------------
+class PeriodicObserver(LoggingObserver):
+    def __init__(self, log, every_n_steps, name):
+        super().__init__(log)
+        self.every_n_steps, self.name, self.steps = every_n_steps, name, []
+
+    def on_step(self, n, t_s, states, results, master):
+        self.steps.append(n)
+        self.log.append((self.name, n))
+
+
+def test_an_observer_is_called_only_on_its_steps_and_the_final_one_in_the_given_order():
+    log = []
+    master = KinematicMaster({"w": (1.0, 0.0, 0.2)})
+    every3, every4, always = (PeriodicObserver(log, 3, "every3"), PeriodicObserver(log, 4, "every4"),
+                              PeriodicObserver(log, 1, "always"))
+    FixedStepOrchestrator(master, [SlaveProxy("w", RecordingSlave([]))], _rough_terrain(), 0.01, 10,
+                          observers=[every4, always, every3]).run()
+    assert every3.steps == [0, 3, 6, 9, 10] and every4.steps == [0, 4, 8, 10] and always.steps == list(range(11))
+    assert [entry for entry in log if entry[1] in (0, 4, 10)] == [("every4", 0), ("always", 0), ("every3", 0),
+                                                                 ("every4", 4), ("always", 4),
+                                                                 ("every4", 10), ("always", 10), ("every3", 10)]
+
+
+@pytest.mark.parametrize("every", [0, 2.5, "10"])
+def test_a_bad_observer_period_is_refused_naming_the_observer(every):
+    master = KinematicMaster({"w": (1.0, 0.0, 0.2)})
+    orchestrator = FixedStepOrchestrator(master, [SlaveProxy("w", RecordingSlave([]))], _rough_terrain(), 0.01, 3,
+                                         observers=[PeriodicObserver([], every, "bad")])
+    with pytest.raises(ValueError, match="PeriodicObserver: every_n_steps must be an integer >= 1"):
+        orchestrator.run()
+
+
+class CollectorWatcher(LoggingObserver):
+    """Notes, at every step, whether Python's automatic collector runs and how many objects are frozen."""
+
+    def __init__(self):
+        super().__init__([])
+        self.seen = []
+
+    def on_step(self, n, t_s, states, results, master):
+        self.seen.append((gc.isenabled(), gc.get_freeze_count()))
+
+
+@pytest.mark.parametrize("fail", [False, True])
+def test_the_collector_is_paused_with_set_up_frozen_during_the_run_and_restored_after(fail):
+    watcher = CollectorWatcher()
+    master = KinematicMaster({"w": (1.0, 0.0, 0.2)})
+    orchestrator = FixedStepOrchestrator(master, [SlaveProxy("w", RecordingSlave([], fail_at_step=5 if fail else None))],
+                                         _rough_terrain(), 0.01, 10, observers=[watcher])
+    assert gc.isenabled() and gc.get_freeze_count() == 0
+    if fail:
+        with pytest.raises(RuntimeError, match="slave failed"):
+            orchestrator.run()
+    else:
+        orchestrator.run()
+    during = watcher.seen[:5]
+    assert all(not enabled and frozen > 1000 for enabled, frozen in during)
+    assert gc.isenabled() and gc.get_freeze_count() == 0
+
+
+def test_the_time_of_the_last_step_is_that_of_the_last_completed_step_or_t_n():
+    master = KinematicMaster({"w": (1.0, 0.0, 0.2)})
+    failing = FixedStepOrchestrator(master, [SlaveProxy("w", RecordingSlave([], fail_at_step=7))], _rough_terrain(),
+                                    0.01, 10, t0_s=0.5)
+    with pytest.raises(RuntimeError):
+        failing.run()
+    assert failing.steps_done == 7 and failing.time_of_last_step() == 0.5 + 6 * 0.01
+    finished = FixedStepOrchestrator(KinematicMaster({"w": (1.0, 0.0, 0.2)}), [SlaveProxy("w", RecordingSlave([]))],
+                                     _rough_terrain(), 0.01, 10, t0_s=0.5)
+    finished.run()
+    assert finished.time_of_last_step() == 0.5 + 10 * 0.01
