@@ -440,21 +440,26 @@ class FmuSlave(ContactSlave):
         self._bind_outputs(diagnostic_outputs, reals, bools)
 
     def _bind_outputs(self, diagnostic_outputs, reals, bools):
-        """The StepResult every step returns, and the in-place maps from the FMU's output buffers into it."""
+        """The StepResult every step returns and the in-place maps into it from the FMU's output buffer: the
+        wrench, then the diagnostics in their declared order (a view of the buffer where the Booleans, if any,
+        come last; else gathered into an array of their own)."""
+        n_real = len(reals)
         outputs = np.ctypeslib.as_array(self._out_values)
-        self._real_outputs = outputs
-        force, torque = np.zeros(3), np.zeros(3)
-        self._output_maps = [_output_map(self.outputs["force"], outputs[0:3], force),
-                             _output_map(self.outputs["torque"], outputs[3:6], torque)]
-        if bools:  # Booleans come from their own buffer: scatter both kinds into the declared order
+        self._real_outputs = outputs[:n_real]
+        wrench = np.zeros(6)
+        self._output_maps = _wrench_maps((self.outputs["force"], self.outputs["torque"]), outputs, wrench)
+        booleans = np.ctypeslib.as_array(self._bool_values) if bools else None
+        if diagnostic_outputs[len(diagnostic_outputs) - len(bools):] == bools:
+            diagnostics = outputs[6:]
+            if bools:
+                self._output_maps.append(_as_0_or_1(booleans, outputs[n_real:]))
+        else:
             position = {n: i for i, n in enumerate(diagnostic_outputs)}
             diagnostics = np.zeros(len(diagnostic_outputs))
             self._output_maps.append(_diagnostics_gather(
-                diagnostics, [position[n] for n in reals[6:]], outputs[6:], [position[n] for n in bools],
-                np.ctypeslib.as_array(self._bool_values)))
-        else:  # the FMU writes the diagnostics, in their declared order, right after the wrench
-            diagnostics = outputs[6:]
-        self._result = StepResult(Wrench(force, torque), diagnostics)
+                diagnostics, [position[n] for n in reals[6:]], outputs[6:n_real], [position[n] for n in bools],
+                booleans))
+        self._result = StepResult(Wrench(wrench[0:3], wrench[3:6]), diagnostics)
 
     def _instantiate_fmi2(self, common):
         from ctypes import byref
@@ -495,7 +500,8 @@ class FmuSlave(ContactSlave):
         from fmpy.fmi3 import fmi3Boolean
 
         n_in, n_out, n_bool = len(input_refs), len(real_refs), len(boolean_refs)
-        self._in_values, self._out_values = (c_double * n_in)(), (c_double * n_out)()
+        # the FMU writes the reals at the start; Booleans are appended as 0/1 where they come last
+        self._in_values, self._out_values = (c_double * n_in)(), (c_double * (n_out + n_bool))()
         self._bool_values = ((fmi2Boolean if self.fmi2 else fmi3Boolean) * n_bool)()
         buffers = ((c_uint32 * n_in)(*input_refs), self._in_values, (c_uint32 * n_out)(*real_refs),
                    self._out_values, (c_uint32 * n_bool)(*boolean_refs), self._bool_values)
@@ -689,7 +695,7 @@ def _state_fill(m, target):
         attribute = "velocity_m_per_s" if m.quantity == "velocity" else "angular_velocity_rad_per_s"
         if m.frame == "wheel":
             def fill(state, plane):
-                np.matmul(state.rotation.T, getattr(state, attribute), out=target)
+                state.rotation.T.dot(getattr(state, attribute), target)  # bit for bit rotation.T @ vector
         else:
             def fill(state, plane):
                 target[:] = getattr(state, attribute)
@@ -702,22 +708,45 @@ def _plane_fill(target, start, stop):
     return fill
 
 
-def _output_map(mapping, source, target):
-    """FMU output ``source`` (its frame and sign) -> ``target``: world frame, acting on the wheel."""
-    wheel_frame, cut = mapping.frame == "wheel", mapping.option == "cut"
-    if wheel_frame and cut:
-        def map_output(rotation):
-            np.matmul(rotation, source, out=target)
-            np.negative(target, out=target)
-    elif wheel_frame:
-        def map_output(rotation):
-            np.matmul(rotation, source, out=target)
-    elif cut:
-        def map_output(rotation):
-            np.negative(source, out=target)
-    else:
-        def map_output(rotation):
-            target[:] = source
+def _wrench_maps(mappings, outputs, wrench):
+    """Per output quantity, its FMU values (``outputs``, in the mapping's frame and sign) to its slice of
+    ``wrench`` (world frame, on the wheel); cut values rotated first, then negated in one pass."""
+    maps, negated = [], []
+    for k, mapping in enumerate(mappings):
+        source, target = outputs[3 * k:3 * k + 3], wrench[3 * k:3 * k + 3]
+        cut = mapping.option == "cut"
+        if mapping.frame == "wheel":
+            maps.append(_rotation_to_world(source, target))
+            negated += [3 * k, 3 * k + 3] if cut else []
+        else:
+            maps.append((_negated if cut else _copied)(source, target))
+    if negated:
+        rotated = wrench[min(negated):max(negated)]
+        maps.append(_negated(rotated, rotated))
+    return maps
+
+
+def _rotation_to_world(source, target):
+    def map_output(rotation):
+        rotation.dot(source, target)  # as rotation @ source, bit for bit (the same BLAS call), and faster
+    return map_output
+
+
+def _negated(source, target):
+    def map_output(rotation):
+        np.negative(source, out=target)
+    return map_output
+
+
+def _copied(source, target):
+    def map_output(rotation):
+        target[:] = source
+    return map_output
+
+
+def _as_0_or_1(booleans, target):
+    def map_output(rotation):
+        np.not_equal(booleans, 0, out=target)
     return map_output
 
 
