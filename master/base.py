@@ -24,7 +24,7 @@ import numpy as np
 
 import exudyn as exu
 
-from cosim.contract import WheelSpec, WheelState
+from cosim.contract import WHEEL_STATE_SIZE, WheelSpec, WheelState
 from cosim.errors import SimulationError, SolverError
 
 from .parameters import DriveParameters, RoverParameters, SolverParameters, WheelParameters
@@ -40,7 +40,6 @@ class _Drive:
 
     def __init__(self, mbs, connector, params: DriveParameters):
         self.mbs, self.connector, self.params = mbs, connector, params
-        self.gain = params.servo_gain_Nm_s_per_rad
         if params.mode == "torque":
             self._set(0.0, params.torque_Nm)
         elif params.mode == "free":
@@ -50,6 +49,7 @@ class _Drive:
 
     def _set(self, gain, constant_torque_on_wheel):
         self.mbs.SetObjectParameter(self.connector, "damping", gain)
+        self.gain = gain  # the connector's damping now
         # connector torque acts on marker 1 (wheel) with the opposite sign
         self.mbs.SetObjectParameter(self.connector, "torque", -constant_torque_on_wheel)
 
@@ -61,6 +61,9 @@ class _Drive:
         return -float(self.mbs.GetObjectOutput(self.connector, _OUT.TorqueLocal))
 
     def update(self) -> None:
+        self.cap_gain(self.relative_spin())
+
+    def cap_gain(self, relative_spin_rad_per_s: float) -> None:
         """Cap the servo's damping at limit / |speed error|, once per communication step.
 
         The servo stays an implicit damper (stable for any gain) and its torque cannot exceed the limit
@@ -69,7 +72,7 @@ class _Drive:
         more than the servo's linear range limit / gain unless gain < I / h (16 N m s/rad here).
         """
         p = self.params
-        error = p.angular_velocity_rad_per_s - self.relative_spin()
+        error = p.angular_velocity_rad_per_s - relative_spin_rad_per_s
         gain = p.servo_gain_Nm_s_per_rad
         if gain * abs(error) > p.torque_limit_Nm:
             gain = p.torque_limit_Nm / abs(error)
@@ -111,6 +114,18 @@ def box_corners_world(size_m: tuple, position_m, rotation) -> np.ndarray:
     return np.asarray(position_m) + _box_corners_local(tuple(size_m)) @ np.asarray(rotation).T
 
 
+def wheel_state_views(wheel_ids) -> tuple[np.ndarray, list[WheelState]]:
+    """A (wheels x 18) buffer in WheelState.to_array's layout and one WheelState per wheel viewing its row.
+
+    A master creates them once and a compiled function rewrites the buffer at every ``wheel_states``
+    call: the same states, updated in place, no allocation per step (the contract allows it).
+    """
+    buffer = np.zeros((len(wheel_ids), WHEEL_STATE_SIZE))
+    states = [WheelState(wid, float("nan"), row[0:3], row[3:12].reshape(3, 3), row[12:15], row[15:18])
+              for wid, row in zip(wheel_ids, buffer)]
+    return buffer, states
+
+
 class _Released:
     """Stands in for the Exudyn system after ``end()``: any use is a one-line error, not a crash in Exudyn."""
 
@@ -135,6 +150,7 @@ class ExudynMaster:
         self.SC = exu.SystemContainer()
         self.mbs = self.SC.AddSystem()
         self._build(ground_surface)
+        self._data = self.mbs.systemData  # the coordinate vectors' owner (looking it up costs 0.5 us per read)
 
     def _build(self, ground_surface):
         raise NotImplementedError
@@ -168,23 +184,26 @@ class ExudynMaster:
         substeps = self.solver_params.substeps
         solver_step = step_s / substeps
         settings = self._settings(t0_s, step_s, n_steps)
-        calls = [0]
+        # one tolerance for the run: 1e-9 of the largest time's magnitude (at least 1 s)
+        tolerance_s = 1e-9 * max(1.0, abs(t0_s), abs(t0_s + n_steps * step_s))
+        update_controls = self._update_controls
+        k = -1  # the solver step begun last
         failure = []
 
         def pre_step(mbs, t):
-            k = calls[0]
-            calls[0] += 1
+            nonlocal k
+            k += 1
             if k % substeps:
                 return True
             n = k // substeps
             # Exudyn calls the pre-step function with the time the step ends at; the state is still t_n
-            expected_end = t0_s + (k + 1) * solver_step
-            if abs(t - expected_end) > 1e-9 * max(1.0, abs(expected_end)):
+            if abs(t - (t0_s + (k + 1) * solver_step)) > tolerance_s:
                 failure.append(SimulationError(f"Exudyn step ending at {t:.9g} s differs from the step counter's "
-                                               f"{expected_end:.9g} s (step {n}); the solver must not adapt its step"))
+                                               f"{t0_s + (k + 1) * solver_step:.9g} s (step {n}); the solver must "
+                                               f"not adapt its step"))
                 return False
             try:
-                self._update_controls(t0_s + n * step_s)
+                update_controls(t0_s + n * step_s)
                 at_communication_point(n)
             except BaseException as exc:  # handed back to the caller after the solver returns
                 failure.append(exc)
@@ -206,8 +225,8 @@ class ExudynMaster:
             self.mbs.SetPreStepUserFunction(0)
         if failure:
             raise failure[0]
-        if not ok or calls[0] < n_steps * substeps:
-            t_fail = t0_s + calls[0] * solver_step
+        if not ok or k + 1 < n_steps * substeps:
+            t_fail = t0_s + (k + 1) * solver_step
             raise SolverError(f"Exudyn solver failed at t={t_fail:.6g} s ({said})", t_fail)
         self._update_controls(t0_s + n_steps * step_s)  # t_N is observed like every other communication point
 
@@ -242,7 +261,7 @@ class ExudynMaster:
         if isinstance(self.mbs, _Released):
             return
         self.SC.Reset()
-        self.SC = self.mbs = _Released(type(self).__name__)
+        self.SC = self.mbs = self._data = _Released(type(self).__name__)
 
 
 class RoverMaster(ExudynMaster):
@@ -252,6 +271,7 @@ class RoverMaster(ExudynMaster):
         self.wheel_ids = [w.wheel_id for w in params.wheels]
         self.drives: list = []
         super().__init__(params, solver, ground_surface)
+        self._servos = [drive for drive in self.drives if drive.params.mode == "velocity"]
 
     def _start_height(self, ground_surface, wheel: WheelParameters) -> float:
         """Chassis height at which this wheel's rim is ``clearance_m`` from the local surface plane."""
@@ -271,9 +291,8 @@ class RoverMaster(ExudynMaster):
                           supported_mass_kg=share, gravity_m_per_s2=p.gravity_m_per_s2) for w in p.wheels]
 
     def _update_controls(self, t_s: float) -> None:
-        for drive in self.drives:
-            if drive.params.mode == "velocity":
-                drive.update()
+        for drive in self._servos:
+            drive.update()
 
     def end(self) -> None:
         super().end()

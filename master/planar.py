@@ -24,34 +24,30 @@ from exudyn.utilities import (LoadForceVector, LoadTorqueVector, MarkerBodyPosit
                               ObjectJointRevolute2D, ObjectRigidBody2D)
 
 from cosim._jit import njit
-from cosim.contract import WheelState
+from cosim.contract import WHEEL_STATE_SIZE, WheelState
 
-from .base import RoverMaster, _Drive, box_corners_world
+from .base import RoverMaster, _Drive, box_corners_world, wheel_state_views
 
 _OUT = exu.OutputVariableType
 
 
 @njit
-def planar_states(q, q_t, q_ref, first_indices, y_plane):
-    """World pose and twist of 2D nodes (x, z, phi) held in the plane y = y_plane."""
-    count = first_indices.size
-    positions = np.empty((count, 3))
-    rotations = np.zeros((count, 3, 3))
-    velocities = np.zeros((count, 3))
-    omegas = np.zeros((count, 3))
-    for k in range(count):
-        i = first_indices[k]
-        positions[k, 0] = q_ref[i] + q[i]
-        positions[k, 1] = y_plane
-        positions[k, 2] = q_ref[i + 1] + q[i + 1]
+def planar_states(q, q_t, q_ref, first_indices, y_plane, out):
+    """World pose and twist of 2D nodes (x, z, phi) held in the plane y = y_plane, written into ``out``.
+
+    ``out`` (nodes x 18) holds one row per node in WheelState.to_array's layout (position, rotation
+    row-major, velocity, angular velocity); every entry is written, so a row changed by a reader is restored.
+    """
+    for k in range(first_indices.size):
+        i, row = first_indices[k], out[k]
         phi = q_ref[i + 2] + q[i + 2]
         c, s = math.cos(phi), math.sin(phi)
-        rotations[k, 0, 0], rotations[k, 0, 2] = c, -s
-        rotations[k, 1, 1] = 1.0
-        rotations[k, 2, 0], rotations[k, 2, 2] = s, c
-        velocities[k, 0], velocities[k, 2] = q_t[i], q_t[i + 1]
-        omegas[k, 1] = -q_t[i + 2]
-    return positions, rotations, velocities, omegas
+        row[0], row[1], row[2] = q_ref[i] + q[i], y_plane, q_ref[i + 1] + q[i + 1]
+        row[3], row[4], row[5] = c, 0.0, -s
+        row[6], row[7], row[8] = 0.0, 1.0, 0.0
+        row[9], row[10], row[11] = s, 0.0, c
+        row[12], row[13], row[14] = q_t[i], 0.0, q_t[i + 1]
+        row[15], row[16], row[17] = 0.0, -q_t[i + 2], 0.0
 
 
 class _PlanarDrive(_Drive):
@@ -61,22 +57,36 @@ class _PlanarDrive(_Drive):
         self.torque_loads = (mbs.AddLoad(LoadTorqueVector(markerNumber=wheel_marker, loadVector=[0, 0, 0])),
                              mbs.AddLoad(LoadTorqueVector(markerNumber=chassis_marker, loadVector=[0, 0, 0])))
         self.constant_torque = 0.0
+        self.velocity_offset = mbs.GetObjectParameter(connector, "velocityOffset")
         super().__init__(mbs, connector, params)
 
     def _set(self, gain, constant_torque_on_wheel):
         self.mbs.SetObjectParameter(self.connector, "damping", gain)
+        self.gain = gain  # the connector's damping now
         self.constant_torque = constant_torque_on_wheel
         # world torque about +y on the wheel is -z in Exudyn's plane; the reaction acts on the chassis
         self.mbs.SetLoadParameter(self.torque_loads[0], "loadVector", [0.0, 0.0, -constant_torque_on_wheel])
         self.mbs.SetLoadParameter(self.torque_loads[1], "loadVector", [0.0, 0.0, constant_torque_on_wheel])
 
+    # Readings from the velocity coordinates q_t (``angle_indices``: the chassis and wheel angles, set after
+    # Assemble) instead of the connector's outputs: the same operations as Exudyn's, so bit-identical
+    # (tests/test_master_exchange.py), and 2.5 us cheaper each.
     def relative_spin(self) -> float:
+        return self.relative_spin_from(self.mbs.systemData.GetODE2Coordinates_t())
+
+    def relative_spin_from(self, q_t) -> float:
         # connector velocity: phi'_wheel - phi'_chassis (Exudyn); world spin is its negative
-        return -float(self.mbs.GetObjectOutput(self.connector, _OUT.Velocity))
+        chassis, wheel = self.angle_indices
+        return -(q_t.item(wheel) - q_t.item(chassis))
 
     def torque_on_wheel(self) -> float:
-        # the connector force f acts on the wheel's angle as -f (Exudyn z), i.e. +f about world y
-        return float(self.mbs.GetObjectOutput(self.connector, _OUT.Force)) + self.constant_torque
+        return self.torque_on_wheel_from(self.mbs.systemData.GetODE2Coordinates_t())
+
+    def torque_on_wheel_from(self, q_t) -> float:
+        # connector force: damping (velocity - velocityOffset) (no stiffness, no friction); it acts on the wheel's
+        # angle as -f (Exudyn z), i.e. +f about world y
+        chassis, wheel = self.angle_indices
+        return self.gain * ((q_t.item(wheel) - q_t.item(chassis)) - self.velocity_offset) + self.constant_torque
 
 
 def add_planar_body(mbs, mass_kg, inertia_kg_m2, x_m, z_m, vx_m_per_s, spin_rad_per_s, gravity_m_per_s2):
@@ -97,18 +107,27 @@ class PlanarWheels:
     """
 
     def wheel_states(self, t_s: float) -> list[WheelState]:
-        data = self.mbs.systemData
-        positions, rotations, velocities, omegas = planar_states(
-            data.GetODE2Coordinates(), data.GetODE2Coordinates_t(), self._q_ref, self._wheel_indices, self.y_plane)
-        return [WheelState(wid, t_s, positions[k], rotations[k], velocities[k], omegas[k])
-                for k, wid in enumerate(self.wheel_ids)]
+        data = self._data
+        planar_states(data.GetODE2Coordinates(), data.GetODE2Coordinates_t(), self._q_ref, self._wheel_indices,
+                      self.y_plane, self._state_rows)
+        for state in self._states:
+            state.time_s = t_s
+        return self._states
 
     def apply_wrenches(self, wrenches) -> None:
-        set_load = self.mbs.SetLoadParameter
-        for force_load, torque_load, wrench in zip(self.force_loads, self.torque_loads, wrenches):
+        """Sets a load only when its wrench changed: a SetLoadParameter call costs about 1.2 us, the test 0.2 us,
+        and a contact out of touch returns the same (zero) wrench step after step. Compared by bytes, so that a
+        -0.0 after a 0.0 is still set (the loads are exactly those set every step)."""
+        set_load, loads_set = self.mbs.SetLoadParameter, self._loads_set
+        for k, wrench in enumerate(wrenches):
             f, t = wrench.force_N, wrench.torque_Nm
-            set_load(force_load, "loadVector", [f[0], f[2], 0.0])
-            set_load(torque_load, "loadVector", [0.0, 0.0, -t[1]])
+            force_bytes, torque_bytes = f.tobytes(), t.tobytes()
+            if force_bytes != loads_set[2 * k]:
+                set_load(self.force_loads[k], "loadVector", [f[0], f[2], 0.0])
+                loads_set[2 * k] = force_bytes
+            if torque_bytes != loads_set[2 * k + 1]:
+                set_load(self.torque_loads[k], "loadVector", [0.0, 0.0, -t[1]])
+                loads_set[2 * k + 1] = torque_bytes
 
     def _add_wheel_loads(self, wheel_body) -> int:
         """The wheel's contact force and torque loads (set every step); returns its rigid marker."""
@@ -119,10 +138,12 @@ class PlanarWheels:
         return marker
 
     def _index_nodes(self, wheel_nodes) -> None:
-        """After Assemble: where the wheel coordinates sit in the system vectors."""
+        """After Assemble: where the wheel coordinates sit in the system vectors, and the states' buffer."""
         mbs = self.mbs
         self._wheel_indices = np.array([mbs.GetNodeODE2Index(n) for n in wheel_nodes], dtype=np.int64)
         self._q_ref = np.asarray(mbs.systemData.GetODE2Coordinates(configuration=exu.ConfigurationType.Reference))
+        self._state_rows, self._states = wheel_state_views(self.wheel_ids)
+        self._loads_set = [None] * (2 * len(wheel_nodes))  # per wheel the bytes of the force and torque last set
 
 
 class PlanarExudynRover(PlanarWheels, RoverMaster):
@@ -165,21 +186,34 @@ class PlanarExudynRover(PlanarWheels, RoverMaster):
         mbs.Assemble()
         self._index_nodes(self.wheel_nodes)
         self._chassis_index = np.array([mbs.GetNodeODE2Index(self.chassis_node)], dtype=np.int64)
+        for drive, wheel_index in zip(self.drives, self._wheel_indices.tolist()):
+            drive.angle_indices = (int(self._chassis_index[0]) + 2, wheel_index + 2)
+        self._chassis_rows = np.zeros((1, WHEEL_STATE_SIZE))
+        self._torque_columns = [f"{wid}.drive_torque_Nm" for wid in self.wheel_ids]
+
+    def _read_chassis(self, q_t) -> np.ndarray:
+        """The chassis pose and twist now, in WheelState.to_array's layout (one buffer, rewritten every call)."""
+        planar_states(self._data.GetODE2Coordinates(), q_t, self._q_ref, self._chassis_index, self.y_plane,
+                      self._chassis_rows)
+        return self._chassis_rows[0]
+
+    def _update_controls(self, t_s: float) -> None:
+        q_t = self._data.GetODE2Coordinates_t()  # once for all drives
+        for drive in self._servos:
+            drive.cap_gain(drive.relative_spin_from(q_t))
 
     def chassis_corners_m(self) -> np.ndarray:
         """The chassis box's corners in the world frame (8 x 3), for the run-time plausibility checks."""
-        data = self.mbs.systemData
-        pos, rotation, _, _ = planar_states(data.GetODE2Coordinates(), data.GetODE2Coordinates_t(), self._q_ref,
-                                            self._chassis_index, self.y_plane)
-        return box_corners_world(self.params.chassis_size_m, pos[0], rotation[0])
+        chassis = self._read_chassis(self._data.GetODE2Coordinates_t())
+        return box_corners_world(self.params.chassis_size_m, chassis[0:3], chassis[3:12].reshape(3, 3))
 
     def observe(self) -> dict[str, float]:
-        data = self.mbs.systemData
-        pos, _, vel, _ = planar_states(data.GetODE2Coordinates(), data.GetODE2Coordinates_t(), self._q_ref,
-                                       self._chassis_index, self.y_plane)
-        row = {"chassis.x_m": pos[0, 0], "chassis.y_m": pos[0, 1], "chassis.z_m": pos[0, 2],
-               "chassis.vx_m_per_s": vel[0, 0], "chassis.vy_m_per_s": 0.0, "chassis.vz_m_per_s": vel[0, 2],
-               "chassis.speed_m_per_s": float(np.hypot(vel[0, 0], vel[0, 2]))}
-        for wid, drive in zip(self.wheel_ids, self.drives):
-            row[f"{wid}.drive_torque_Nm"] = drive.torque_on_wheel()
+        q_t = self._data.GetODE2Coordinates_t()
+        chassis = self._read_chassis(q_t)
+        (x, y, z), (vx, _, vz) = chassis[0:3].tolist(), chassis[12:15].tolist()
+        row = {"chassis.x_m": x, "chassis.y_m": y, "chassis.z_m": z,
+               "chassis.vx_m_per_s": vx, "chassis.vy_m_per_s": 0.0, "chassis.vz_m_per_s": vz,
+               "chassis.speed_m_per_s": float(np.hypot(vx, vz))}
+        for column, drive in zip(self._torque_columns, self.drives):
+            row[column] = drive.torque_on_wheel_from(q_t)
         return row

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import exudyn as exu
 from exudyn.utilities import (CoordinateConstraint, LoadForceVector, MarkerBodyPosition, MarkerNodeCoordinate,
                               MarkerNodePosition, NodePointGround, ObjectJointRevolute2D)
 
@@ -39,7 +38,6 @@ from .base import ExudynMaster
 from .parameters import NON_NEGATIVE, POSITIVE, SIGNED
 from .planar import PlanarWheels, add_planar_body
 
-_OUT = exu.OutputVariableType
 RIG_MODES = ("slip", "towed")
 
 
@@ -119,6 +117,12 @@ class SingleWheelRig(PlanarWheels, ExudynMaster):
         mbs.Assemble()
         self._index_nodes(self.wheel_nodes)
         self._carriage_index = mbs.GetNodeODE2Index(self.carriage_node)
+        # a CoordinateConstraint's Force output is its multiplier: read them all at once from the AE coordinates
+        multiplier = {c: mbs.systemData.GetObjectLTGAE(c)[0]
+                      for c in (self.carriage_constraint, *self.spin_constraints, *self.slider_constraints) if c is not None}
+        self._carriage_multiplier = multiplier.get(self.carriage_constraint)
+        self._pass_readings = [(f"{wid}.drive_torque_Nm", multiplier[spin], f"{wid}.rig_drawbar_N", multiplier[slider])
+                               for wid, spin, slider in zip(self.wheel_ids, self.spin_constraints, self.slider_constraints)]
         self._load_fraction_set = None
         self._update_controls(p.t0_s)  # the solver's initial accelerations see the loads of t0
 
@@ -187,22 +191,21 @@ class SingleWheelRig(PlanarWheels, ExudynMaster):
 
     def observe(self) -> dict[str, float]:
         """Carriage x and speed, and per wheel the drive torque and the rig's horizontal force."""
-        data = self.mbs.systemData
-        i = self._carriage_index
-        x = self._q_ref[i] + data.GetODE2Coordinates()[i]
-        row = {"carriage.x_m": float(x), "carriage.vx_m_per_s": float(data.GetODE2Coordinates_t()[i]),
-               "carriage.drawbar_N": self.carriage_drawbar_N()}
-        force = self.mbs.GetObjectOutput
-        for wid, spin, slider in zip(self.wheel_ids, self.spin_constraints, self.slider_constraints):
-            row[f"{wid}.drive_torque_Nm"] = float(force(spin, _OUT.Force))
-            row[f"{wid}.rig_drawbar_N"] = float(force(slider, _OUT.Force))
+        data, i = self._data, self._carriage_index
+        multipliers = data.GetAECoordinates()
+        row = {"carriage.x_m": self._q_ref.item(i) + data.GetODE2Coordinates().item(i),
+               "carriage.vx_m_per_s": data.GetODE2Coordinates_t().item(i),
+               "carriage.drawbar_N": self._carriage_drawbar_N(multipliers)}
+        for torque_column, spin, drawbar_column, slider in self._pass_readings:
+            row[torque_column] = multipliers.item(spin)
+            row[drawbar_column] = multipliers.item(slider)
         return row
 
-    def carriage_drawbar_N(self) -> float:
+    def _carriage_drawbar_N(self, multipliers) -> float:
         """Slip mode: the force holding the carriage back (its speed constraint's reaction); towed: the load."""
         if self.carriage_constraint is None:
             return self._load_fraction_set * self.params.drawbar_load_N
-        return float(self.mbs.GetObjectOutput(self.carriage_constraint, _OUT.Force))
+        return multipliers.item(self._carriage_multiplier)
 
 
 def build_rig(params: RigParameters, solver, ground_surface) -> SingleWheelRig:

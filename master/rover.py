@@ -35,7 +35,7 @@ from exudyn.utilities import InertiaCuboid, InertiaCylinder, MarkerBodyRigid, Lo
 from cosim._jit import njit
 from cosim.contract import WheelState
 
-from .base import RoverMaster, _Drive, box_corners_world
+from .base import RoverMaster, _Drive, box_corners_world, wheel_state_views
 from .parameters import DriveParameters, RoverParameters, SolverParameters, WheelParameters
 
 __all__ = ["DriveParameters", "ExudynRover", "RoverParameters", "SolverParameters", "WheelParameters",
@@ -49,45 +49,40 @@ _NODE_TYPE = exu.NodeType.RotationRotationVector
 
 
 @njit
-def rotation_vector_states(q, q_t, q_ref, first_indices):
-    """Pose and twist of rotation-vector nodes straight from the system coordinates.
+def rotation_vector_states(q, q_t, q_ref, first_indices, out):
+    """Pose and twist of rotation-vector nodes straight from the system coordinates, written into ``out``.
 
     Node coordinates: displacement (3) and rotation vector (3) on top of the reference; velocity
-    coordinates: translational velocity (3, world) and angular velocity (3, body frame). One call for all
-    wheels replaces four GetNodeOutput calls per wheel (measured 7.7 -> ~2 us for two wheels);
-    tests/test_rover.py checks it against GetNodeOutput.
+    coordinates: translational velocity (3, world) and angular velocity (3, body frame). ``out`` (nodes x
+    18) holds one row per node in WheelState.to_array's layout (position, rotation row-major, velocity,
+    angular velocity), every entry written. One call for all wheels replaces four GetNodeOutput calls per
+    wheel (measured 7.7 -> ~2 us for two wheels); tests/test_rover.py checks it against GetNodeOutput.
     """
-    count = first_indices.size
-    positions = np.empty((count, 3))
-    rotations = np.empty((count, 3, 3))
-    velocities = np.empty((count, 3))
-    omegas = np.empty((count, 3))
-    for k in range(count):
-        i = first_indices[k]
+    for k in range(first_indices.size):
+        i, row = first_indices[k], out[k]
         for a in range(3):
-            positions[k, a] = q_ref[i + a] + q[i + a]
-            velocities[k, a] = q_t[i + a]
+            row[a] = q_ref[i + a] + q[i + a]
+            row[12 + a] = q_t[i + a]
         rx, ry, rz = q_ref[i + 3] + q[i + 3], q_ref[i + 4] + q[i + 4], q_ref[i + 5] + q[i + 5]
         angle = math.sqrt(rx * rx + ry * ry + rz * rz)
         if angle < 1e-12:
             s, c1 = 1.0, 0.5  # sin(a)/a and (1 - cos a)/a^2 in the limit
         else:
             s, c1 = math.sin(angle) / angle, (1.0 - math.cos(angle)) / (angle * angle)
-        # Rodrigues: R = I + s [r]x + c1 [r]x^2
-        r = rotations[k]
-        r[0, 0] = 1.0 - c1 * (ry * ry + rz * rz)
-        r[1, 1] = 1.0 - c1 * (rx * rx + rz * rz)
-        r[2, 2] = 1.0 - c1 * (rx * rx + ry * ry)
-        r[0, 1] = -s * rz + c1 * rx * ry
-        r[1, 0] = s * rz + c1 * rx * ry
-        r[0, 2] = s * ry + c1 * rx * rz
-        r[2, 0] = -s * ry + c1 * rx * rz
-        r[1, 2] = -s * rx + c1 * ry * rz
-        r[2, 1] = s * rx + c1 * ry * rz
+        # Rodrigues: R = I + s [r]x + c1 [r]x^2, row-major in row[3:12]
+        r = row[3:12]
+        r[0] = 1.0 - c1 * (ry * ry + rz * rz)
+        r[4] = 1.0 - c1 * (rx * rx + rz * rz)
+        r[8] = 1.0 - c1 * (rx * rx + ry * ry)
+        r[1] = -s * rz + c1 * rx * ry
+        r[3] = s * rz + c1 * rx * ry
+        r[2] = s * ry + c1 * rx * rz
+        r[6] = -s * ry + c1 * rx * rz
+        r[5] = -s * rx + c1 * ry * rz
+        r[7] = s * rx + c1 * ry * rz
         wx, wy, wz = q_t[i + 3], q_t[i + 4], q_t[i + 5]
         for a in range(3):
-            omegas[k, a] = r[a, 0] * wx + r[a, 1] * wy + r[a, 2] * wz
-    return positions, rotations, velocities, omegas
+            row[15 + a] = r[3 * a] * wx + r[3 * a + 1] * wy + r[3 * a + 2] * wz
 
 
 class ExudynRover(RoverMaster):
@@ -132,20 +127,31 @@ class ExudynRover(RoverMaster):
         mbs.Assemble()
         self._wheel_indices = np.array([mbs.GetNodeODE2Index(n) for n in self.wheel_nodes], dtype=np.int64)
         self._q_ref = np.asarray(mbs.systemData.GetODE2Coordinates(configuration=exu.ConfigurationType.Reference))
+        self._state_rows, self._states = wheel_state_views(self.wheel_ids)
+        self._loads_set = [None] * (2 * len(p.wheels))  # per wheel the bytes of the force and torque last set
+        self._torque_columns = [f"{w.wheel_id}.drive_torque_Nm" for w in p.wheels]
 
     # -- coupling --------------------------------------------------------------------------------
     def wheel_states(self, t_s: float) -> list[WheelState]:
-        data = self.mbs.systemData
-        positions, rotations, velocities, omegas = rotation_vector_states(
-            data.GetODE2Coordinates(), data.GetODE2Coordinates_t(), self._q_ref, self._wheel_indices)
-        return [WheelState(wid, t_s, positions[k], rotations[k], velocities[k], omegas[k])
-                for k, wid in enumerate(self.wheel_ids)]
+        data = self._data
+        rotation_vector_states(data.GetODE2Coordinates(), data.GetODE2Coordinates_t(), self._q_ref,
+                               self._wheel_indices, self._state_rows)
+        for state in self._states:
+            state.time_s = t_s
+        return self._states
 
     def apply_wrenches(self, wrenches) -> None:
-        set_load = self.mbs.SetLoadParameter
-        for force_load, torque_load, wrench in zip(self.force_loads, self.torque_loads, wrenches):
-            set_load(force_load, "loadVector", wrench.force_N)
-            set_load(torque_load, "loadVector", wrench.torque_Nm)
+        """Sets a load only when its wrench changed (as master.planar.PlanarWheels.apply_wrenches)."""
+        set_load, loads_set = self.mbs.SetLoadParameter, self._loads_set
+        for k, wrench in enumerate(wrenches):
+            f, t = wrench.force_N, wrench.torque_Nm
+            force_bytes, torque_bytes = f.tobytes(), t.tobytes()
+            if force_bytes != loads_set[2 * k]:
+                set_load(self.force_loads[k], "loadVector", f)
+                loads_set[2 * k] = force_bytes
+            if torque_bytes != loads_set[2 * k + 1]:
+                set_load(self.torque_loads[k], "loadVector", t)
+                loads_set[2 * k + 1] = torque_bytes
 
     def chassis_corners_m(self) -> np.ndarray:
         """The chassis box's corners in the world frame (8 x 3), for the run-time plausibility checks."""
@@ -161,6 +167,6 @@ class ExudynRover(RoverMaster):
         row = {"chassis.x_m": pos[0], "chassis.y_m": pos[1], "chassis.z_m": pos[2],
                "chassis.vx_m_per_s": vel[0], "chassis.vy_m_per_s": vel[1], "chassis.vz_m_per_s": vel[2],
                "chassis.speed_m_per_s": float(np.linalg.norm(vel))}
-        for wid, drive in zip(self.wheel_ids, self.drives):
-            row[f"{wid}.drive_torque_Nm"] = drive.torque_on_wheel()
+        for column, drive in zip(self._torque_columns, self.drives):
+            row[column] = drive.torque_on_wheel()
         return row
