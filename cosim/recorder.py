@@ -20,6 +20,7 @@ from .errors import OutputError
 
 STANDARD_DIAGNOSTICS = ("wheel_load_N", "sinkage_m", "slip")
 _STATE_COLUMNS = ("x_m", "y_m", "z_m", "vx_m_per_s", "vy_m_per_s", "vz_m_per_s", "spin_rad_per_s")
+_LINE_END = csv.excel.lineterminator  # the csv module's, so header and rows end alike
 _WRENCH_COLUMNS = ("force_x_N", "force_y_N", "force_z_N", "torque_x_Nm", "torque_y_Nm", "torque_z_Nm")
 
 
@@ -62,16 +63,19 @@ class CsvRecorder:
         if self._writer is None:
             self._columns = self._header(master_row)
             self._writer = csv.writer(self._file)
-            self._write(self._columns, t_s)
+            self._write_header(t_s)
         row = [t_s, *master_row.values()]
         for i, (w, state) in enumerate(zip(self.wheel_ids, states)):
             result = results[i] if results else None
             spin = float(state.angular_velocity_rad_per_s.dot(state.axle))
-            row += [*state.position_m, *state.velocity_m_per_s, spin]
+            row += state.position_m.tolist()
+            row += state.velocity_m_per_s.tolist()
+            row.append(spin)
             if result is None:
                 row += [math.nan] * (len(_WRENCH_COLUMNS) + len(STANDARD_DIAGNOSTICS) + len(self.extra[w]))
                 continue
-            row += [*result.wrench.force_N, *result.wrench.torque_Nm]
+            row += result.wrench.force_N.tolist()
+            row += result.wrench.torque_Nm.tolist()
             diag = result.diagnostics.tolist()
             values = [diag[k] if k >= 0 else math.nan for k in self._columns_index[i]]
             row += values
@@ -80,7 +84,7 @@ class CsvRecorder:
                 sums[key] += value
         if results:
             self.samples += 1
-        self._write([f"{v:.10g}" for v in row], t_s, flush=(self.rows + 1) % self.flush_every == 0)
+        self._write(self._row_format % tuple(row), t_s, flush=(self.rows + 1) % self.flush_every == 0)
         self.rows += 1
         self.last_time_s = t_s
 
@@ -94,10 +98,20 @@ class CsvRecorder:
         except OSError as exc:
             raise OutputError(self.path, None, exc) from None
 
-    def _write(self, fields, t_s, flush=False):
+    def _write_header(self, t_s):
+        """The header through the csv module (it quotes a name that needs it); the rows, all numbers, are
+        formatted with one format string per row: 10 significant digits, as the csv module would write them
+        but without a call per value (the text of a row is most of the recorder's cost)."""
+        self._row_format = ",".join(["%.10g"] * len(self._columns)) + _LINE_END
+        try:
+            self._writer.writerow(self._columns)
+        except OSError as exc:
+            raise OutputError(self.path, t_s, exc) from None
+
+    def _write(self, text, t_s, flush=False):
         """One row; a failed write (full disk, I/O error) stops the run naming the file and the time."""
         try:
-            self._writer.writerow(fields)
+            self._file.write(text)
             if flush:
                 self._file.flush()
         except OSError as exc:

@@ -1,6 +1,7 @@
 """What a run tells while it goes and at its end: the progress bar's ETA, the compile notice, the summary."""
 from __future__ import annotations
 
+import csv
 import io
 import json
 import math
@@ -9,11 +10,13 @@ import subprocess
 import sys
 
 import numba
+import numpy as np
 import pandas as pd
 import pytest
 
 from conftest import example as read_example
-from cosim.recorder import ProgressBar
+from cosim.contract import StepResult, WheelState, Wrench
+from cosim.recorder import CsvRecorder, ProgressBar
 from test_cli import cosim, short_scenario, write
 
 COMPILE_NOTICE = "compiling kernels (first run only) ..."
@@ -132,3 +135,29 @@ def test_summary_has_distance_and_final_speed(long_ids_run):
     line = f"  chassis travelled {motion['chassis_distance_m']:.3f} m, final speed " \
            f"{motion['chassis_final_speed_m_per_s']:.3f} m/s"
     assert line in proc.stdout.splitlines()
+
+
+class _OneReading:
+    def observe(self):
+        return {"chassis.x_m": np.float64(-0.0), "chassis.speed_m_per_s": 1e-300}
+
+
+def test_csv_rows_are_what_the_csv_module_writes_for_ten_significant_digits(tmp_path):
+    """The recorder formats a whole row with one format string; the text must be the csv module's for every kind
+    of value: numpy and Python floats, -0, subnormal, huge, NaN, infinities, integers."""
+    values = [np.float64(1.0 / 3.0), -0.0, 5e-324, 1.7976931348623157e308, math.nan, math.inf, -math.inf, 7,
+              np.float64(123456789.987654321), 2.5e-7, np.float64(-1e22)]
+    position, velocity = np.array(values[0:3]), np.array(values[3:6])
+    state = WheelState("w", 0.0, position, np.eye(3), velocity, np.array([0.0, values[6], 0.0]))
+    result = StepResult(Wrench(np.array(values[7:10], dtype=float), np.array(values[8:11], dtype=float)),
+                        np.array(values[0:3], dtype=float))
+    recorder = CsvRecorder(tmp_path / "t.csv", ["w"], {"w": ("wheel_load_N", "sinkage_m", "slip")}, 1)
+    recorder.on_step(0, 0.1 + 0.2, [state], [result], _OneReading())
+    recorder.close(None)
+    header, row = (tmp_path / "t.csv").read_bytes().split(b"\r\n")[:2]
+    expected_values = [0.1 + 0.2, -0.0, 1e-300, *values[0:3], *values[3:6], values[6], *result.wrench.to_array(),
+                       *values[0:3]]
+    expected = io.StringIO()
+    csv.writer(expected).writerow([f"{v:.10g}" for v in expected_values])
+    assert row.decode() + "\r\n" == expected.getvalue()
+    assert header.decode().split(",")[:3] == ["time_s", "chassis.x_m", "chassis.speed_m_per_s"]
