@@ -30,6 +30,9 @@ from cosim.errors import SimulationError, SolverError
 from .parameters import DriveParameters, RoverParameters, SolverParameters, WheelParameters
 
 _OUT = exu.OutputVariableType
+# The per-step reads take Exudyn's current coordinate vectors without a copy (positional arguments: keywords cost
+# more): views valid while the system is unchanged, read at once and never kept.
+CURRENT = exu.ConfigurationType.Current
 # The pre-step callback allocates a few small arrays per step by design (wheel states); Exudyn would warn
 # that "user functions allocate memory", which is expected here.
 exu.solver.solverCheckMemoryAllocationsThreshold = max(exu.solver.solverCheckMemoryAllocationsThreshold, 10**12)

@@ -26,7 +26,7 @@ from exudyn.utilities import (LoadForceVector, LoadTorqueVector, MarkerBodyPosit
 from cosim._jit import njit
 from cosim.contract import WHEEL_STATE_SIZE, WheelState
 
-from .base import RoverMaster, _Drive, box_corners_world, wheel_state_views
+from .base import CURRENT, RoverMaster, _Drive, box_corners_world, wheel_state_views
 
 _OUT = exu.OutputVariableType
 
@@ -108,8 +108,8 @@ class PlanarWheels:
 
     def wheel_states(self, t_s: float) -> list[WheelState]:
         data = self._data
-        planar_states(data.GetODE2Coordinates(), data.GetODE2Coordinates_t(), self._q_ref, self._wheel_indices,
-                      self.y_plane, self._state_rows)
+        planar_states(data.GetODE2Coordinates(CURRENT, False), data.GetODE2Coordinates_t(CURRENT, False), self._q_ref,
+                      self._wheel_indices, self.y_plane, self._state_rows)
         for state in self._states:
             state.time_s = t_s
         return self._states
@@ -193,22 +193,22 @@ class PlanarExudynRover(PlanarWheels, RoverMaster):
 
     def _read_chassis(self, q_t) -> np.ndarray:
         """The chassis pose and twist now, in WheelState.to_array's layout (one buffer, rewritten every call)."""
-        planar_states(self._data.GetODE2Coordinates(), q_t, self._q_ref, self._chassis_index, self.y_plane,
-                      self._chassis_rows)
+        planar_states(self._data.GetODE2Coordinates(CURRENT, False), q_t, self._q_ref, self._chassis_index,
+                      self.y_plane, self._chassis_rows)
         return self._chassis_rows[0]
 
     def _update_controls(self, t_s: float) -> None:
-        q_t = self._data.GetODE2Coordinates_t()  # once for all drives
+        q_t = self._data.GetODE2Coordinates_t(CURRENT, False)  # once for all drives
         for drive in self._servos:
             drive.cap_gain(drive.relative_spin_from(q_t))
 
     def chassis_corners_m(self) -> np.ndarray:
         """The chassis box's corners in the world frame (8 x 3), for the run-time plausibility checks."""
-        chassis = self._read_chassis(self._data.GetODE2Coordinates_t())
+        chassis = self._read_chassis(self._data.GetODE2Coordinates_t(CURRENT, False))
         return box_corners_world(self.params.chassis_size_m, chassis[0:3], chassis[3:12].reshape(3, 3))
 
     def observe(self) -> dict[str, float]:
-        q_t = self._data.GetODE2Coordinates_t()
+        q_t = self._data.GetODE2Coordinates_t(CURRENT, False)
         chassis = self._read_chassis(q_t)
         (x, y, z), (vx, _, vz) = chassis[0:3].tolist(), chassis[12:15].tolist()
         row = {"chassis.x_m": x, "chassis.y_m": y, "chassis.z_m": z,

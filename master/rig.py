@@ -34,7 +34,7 @@ from exudyn.utilities import (CoordinateConstraint, LoadForceVector, MarkerBodyP
 
 from cosim.contract import WheelSpec
 
-from .base import ExudynMaster
+from .base import CURRENT, ExudynMaster
 from .parameters import NON_NEGATIVE, POSITIVE, SIGNED
 from .planar import PlanarWheels, add_planar_body
 
@@ -118,11 +118,12 @@ class SingleWheelRig(PlanarWheels, ExudynMaster):
         self._index_nodes(self.wheel_nodes)
         self._carriage_index = mbs.GetNodeODE2Index(self.carriage_node)
         # a CoordinateConstraint's Force output is its multiplier: read them all at once from the AE coordinates
-        multiplier = {c: mbs.systemData.GetObjectLTGAE(c)[0]
-                      for c in (self.carriage_constraint, *self.spin_constraints, *self.slider_constraints) if c is not None}
+        constraints = (self.carriage_constraint, *self.spin_constraints, *self.slider_constraints)
+        multiplier = {c: mbs.systemData.GetObjectLTGAE(c)[0] for c in constraints if c is not None}
         self._carriage_multiplier = multiplier.get(self.carriage_constraint)
         self._pass_readings = [(f"{wid}.drive_torque_Nm", multiplier[spin], f"{wid}.rig_drawbar_N", multiplier[slider])
-                               for wid, spin, slider in zip(self.wheel_ids, self.spin_constraints, self.slider_constraints)]
+                               for wid, spin, slider in zip(self.wheel_ids, self.spin_constraints,
+                                                            self.slider_constraints)]
         self._load_fraction_set = None
         self._update_controls(p.t0_s)  # the solver's initial accelerations see the loads of t0
 
@@ -192,9 +193,9 @@ class SingleWheelRig(PlanarWheels, ExudynMaster):
     def observe(self) -> dict[str, float]:
         """Carriage x and speed, and per wheel the drive torque and the rig's horizontal force."""
         data, i = self._data, self._carriage_index
-        multipliers = data.GetAECoordinates()
-        row = {"carriage.x_m": self._q_ref.item(i) + data.GetODE2Coordinates().item(i),
-               "carriage.vx_m_per_s": data.GetODE2Coordinates_t().item(i),
+        multipliers = data.GetAECoordinates(CURRENT, False)
+        row = {"carriage.x_m": self._q_ref.item(i) + data.GetODE2Coordinates(CURRENT, False).item(i),
+               "carriage.vx_m_per_s": data.GetODE2Coordinates_t(CURRENT, False).item(i),
                "carriage.drawbar_N": self._carriage_drawbar_N(multipliers)}
         for torque_column, spin, drawbar_column, slider in self._pass_readings:
             row[torque_column] = multipliers.item(spin)

@@ -35,7 +35,7 @@ from exudyn.utilities import InertiaCuboid, InertiaCylinder, MarkerBodyRigid, Lo
 from cosim._jit import njit
 from cosim.contract import WheelState
 
-from .base import RoverMaster, _Drive, box_corners_world, wheel_state_views
+from .base import CURRENT, RoverMaster, _Drive, box_corners_world, wheel_state_views
 from .parameters import DriveParameters, RoverParameters, SolverParameters, WheelParameters
 
 __all__ = ["DriveParameters", "ExudynRover", "RoverParameters", "SolverParameters", "WheelParameters",
@@ -134,8 +134,8 @@ class ExudynRover(RoverMaster):
     # -- coupling --------------------------------------------------------------------------------
     def wheel_states(self, t_s: float) -> list[WheelState]:
         data = self._data
-        rotation_vector_states(data.GetODE2Coordinates(), data.GetODE2Coordinates_t(), self._q_ref,
-                               self._wheel_indices, self._state_rows)
+        rotation_vector_states(data.GetODE2Coordinates(CURRENT, False), data.GetODE2Coordinates_t(CURRENT, False),
+                               self._q_ref, self._wheel_indices, self._state_rows)
         for state in self._states:
             state.time_s = t_s
         return self._states

@@ -157,6 +157,7 @@ def test_the_pre_step_function_still_refuses_a_solver_step_other_than_the_counte
         return s
 
     master._settings = halved_steps
-    with pytest.raises(SimulationError, match=r"^Exudyn step ending at 0.0005 s differs from the step counter's 0.001 s"):
+    with pytest.raises(SimulationError, match=r"^Exudyn step ending at 0.0005 s differs from the step counter's "
+                                              r"0.001 s"):
         master.advance(0.0, 1e-3, 5, lambda n: None)
     master.end()
