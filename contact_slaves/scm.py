@@ -323,9 +323,32 @@ def _body_outline(body, rotation, fx, fy, geometry, spacing):
 
 
 @njit
+def _footprint_box(centre, fx, fy, radius, width, grouser_height, i0, j0, x_min, y_min, spacing, ni, nj):
+    """Window nodes [a0, a1) x [b0, b1) that hold the body's footprint (|u| < radius + grouser height + half a
+    cell, |l| < half the width + half a cell), one node wider on every side against rounding: every later
+    pass visits only these (or one node more, for the ring around the patch)."""
+    half = 0.5 * spacing
+    half_length, half_width = radius + half + grouser_height, 0.5 * width + half
+    reach_x = half_length * abs(fx) + half_width * abs(fy)
+    reach_y = half_length * abs(fy) + half_width * abs(fx)
+    a0 = max(int(math.floor((centre[0] - reach_x - x_min) / spacing)) - i0 - 1, 0)
+    a1 = min(int(math.ceil((centre[0] + reach_x - x_min) / spacing)) - i0 + 2, ni)
+    b0 = max(int(math.floor((centre[1] - reach_y - y_min) / spacing)) - j0 - 1, 0)
+    b1 = min(int(math.ceil((centre[1] + reach_y - y_min) / spacing)) - j0 + 2, nj)
+    return a0, max(a1, a0), b0, max(b1, b0)
+
+
+@njit
+def _grown(box, ni, nj):
+    """``box`` one node wider on every side, cut at the window's edge."""
+    return max(box[0] - 1, 0), min(box[1] + 1, ni), max(box[2] - 1, 0), min(box[3] + 1, nj)
+
+
+@njit
 def _body_bottom(body, centre, fx, fy, ax, ay, radius, width, grouser_height, corners, u_range, active, heights, i0,
-                 j0, x_min, y_min, spacing):
-    """Pass 1a: the body's bottom over every window node of its footprint and the node's depth below it.
+                 j0, x_min, y_min, spacing, box):
+    """Pass 1a: the body's bottom over every window node of its footprint (inside ``box``) and the node's depth
+    below it.
 
     Returns per node: its heading and lateral coordinates (u, l) from the centre, its depth below the bottom
     (-inf off the footprint), whether a grouser is lowest there, the bottom z (world; inf off the footprint),
@@ -341,9 +364,9 @@ def _body_bottom(body, centre, fx, fy, ax, ay, radius, width, grouser_height, co
     point_w = np.zeros((ni, nj))
     rim_w = np.zeros((ni, nj))
     in_contact = np.zeros((ni, nj), dtype=np.bool_)
-    for a in range(ni):
+    for a in range(box[0], box[1]):
         x = x_min + (i0 + a) * spacing - centre[0]
-        for b in range(nj):
+        for b in range(box[2], box[3]):
             y = y_min + (j0 + b) * spacing - centre[1]
             u = x * fx + y * fy
             lateral = x * ax + y * ay
@@ -393,7 +416,7 @@ def _edge_cell_samples(body, centre_z, u, x, y, fx, fy, radius, heights, i0, j0,
 
 @njit
 def _covered_cells(body, centre, fx, fy, radius, width, heights, i0, j0, x_min, y_min, spacing, node_u, node_l,
-                   node_depth, on_grouser, bottom, in_contact, point_w):
+                   node_depth, on_grouser, bottom, in_contact, point_w, box):
     """Pass 1b: the covered part of each node's cell and the patch's moments.
 
     The surface between nodes is the terrain's bilinear one, so a cell is covered where the body dips below
@@ -422,8 +445,8 @@ def _covered_cells(body, centre, fx, fy, radius, width, heights, i0, j0, x_min, 
     m0 = mu1 = mu2 = ml1 = ml2 = 0.0
     front, rear = -math.inf, math.inf
     step_a, step_b = (1, 0) if abs(fx) >= abs(fy) else (0, 1)
-    for a in range(ni):
-        for b in range(nj):
+    for a in range(box[0], box[1]):
+        for b in range(box[2], box[3]):
             if bottom[a, b] == math.inf:
                 continue
             u, lateral = node_u[a, b], node_l[a, b]
@@ -563,8 +586,8 @@ def _rim_cell_force(pressure, tau, ux, uy, uz, projected, slope, facet, u, w, rh
 def _node_forces(body, centre, velocity, omega, fx, fy, ax, ay, spin, v_forward, radius, heights, initial_heights,
                  plastic, shear_x, shear_y, spacing, step_s, soil, model, k_eq, elastic, elastic_damping, horizon,
                  cover, depth, centre_depth, point_u, point_l, point_w, rim_w, rim_slope, rim_facet, in_contact,
-                 touched, d_height, d_plastic, d_shear_x, d_shear_y, force, torque, diagnostics):
-    """Pass 2: every loaded node's pressure (plastic flow into ``d_plastic``/``d_height``), shear displacement
+                 touched, d_height, d_plastic, d_shear_x, d_shear_y, force, torque, diagnostics, box):
+    """Pass 2 (over ``box``; the whole window with shear_history "reset"): every loaded node's pressure (plastic flow into ``d_plastic``/``d_height``), shear displacement
     (into ``d_shear_*``; reset off the patch with shear_history "reset") and force, summed into ``force`` and
     ``torque`` about the centre; the sinkage into ``diagnostics``. Returns (displaced volume, contact nodes,
     compaction resistance)."""
@@ -576,8 +599,9 @@ def _node_forces(body, centre, velocity, omega, fx, fy, ax, ay, spin, v_forward,
     terrain_normal = model[M_TERRAIN_NORMAL] > 0.5
     keep_shear = model[M_KEEP_SHEAR] > 0.5
     node_time_shear = model[M_NODE_TIME_SHEAR] > 0.5
-    for a in range(ni):
-        for b in range(nj):
+    a0, a1, b0, b1 = box if keep_shear else (0, ni, 0, nj)
+    for a in range(a0, a1):
+        for b in range(b0, b1):
             if not touched[a, b]:
                 if not keep_shear and (shear_x[a, b] != 0.0 or shear_y[a, b] != 0.0):
                     d_shear_x[a, b] = -shear_x[a, b]
@@ -644,11 +668,12 @@ def _node_forces(body, centre, velocity, omega, fx, fy, ax, ay, spin, v_forward,
 
 
 @njit
-def _bulldoze(in_contact, plastic, heights, bottom, displaced, cell_area, flow_fraction, d_height, d_plastic):
+def _bulldoze(in_contact, plastic, heights, bottom, displaced, cell_area, flow_fraction, d_height, d_plastic, box):
     """Bulldozing: ``flow_fraction`` of the displaced volume spread evenly over the ring just outside the patch
     (into ``d_height``; the pile is loose: ``d_plastic`` takes back its nodes' compaction). Returns the volume
-    moved (0: nowhere to go, all compaction)."""
+    moved (0: nowhere to go, all compaction). ``box`` holds the patch and its ring."""
     ni, nj = heights.shape
+    a0, a1, b0, b1 = box
     # the ring: nodes next to the patch, not in contact, never compacted: soil is pushed onto
     # undisturbed ground (front, sides, and at first the rear), not back into the rut just made
     ring = np.zeros((ni, nj), dtype=np.bool_)
@@ -656,8 +681,8 @@ def _bulldoze(in_contact, plastic, heights, bottom, displaced, cell_area, flow_f
     bulldozed = flow_fraction * displaced
     for virgin_only in (True, False):  # fall back to any neighbour if no undisturbed one is left
         # the neighbours of the contact nodes (a pass over the patch, not a stencil over the window)
-        for a in range(ni):
-            for b in range(nj):
+        for a in range(a0, a1):
+            for b in range(b0, b1):
                 if not in_contact[a, b]:
                     continue
                 for aa in range(max(a - 1, 0), min(a + 2, ni)):
@@ -672,8 +697,8 @@ def _bulldoze(in_contact, plastic, heights, bottom, displaced, cell_area, flow_f
             if ring_count == 0:
                 break
             lift = bulldozed / (ring_count * cell_area)
-            for a in range(ni):
-                for b in range(nj):
+            for a in range(a0, a1):
+                for b in range(b0, b1):
                     if ring[a, b] and heights[a, b] + d_height[a, b] + lift >= bottom[a, b]:
                         ring[a, b] = False
                         ring_count -= 1
@@ -682,8 +707,8 @@ def _bulldoze(in_contact, plastic, heights, bottom, displaced, cell_area, flow_f
     if ring_count == 0:
         return 0.0
     lift = bulldozed / (ring_count * cell_area)
-    for a in range(ni):
-        for b in range(nj):
+    for a in range(a0, a1):
+        for b in range(b0, b1):
             if ring[a, b]:
                 d_height[a, b] += lift
                 # the pile is loose soil: a wheel pressing it starts on Bekker's virgin curve again
@@ -692,14 +717,14 @@ def _bulldoze(in_contact, plastic, heights, bottom, displaced, cell_area, flow_f
 
 
 @njit
-def _erode_region(heights, d_height, touched, in_contact, spacing, soil, model):
+def _erode_region(heights, d_height, touched, in_contact, spacing, soil, model, box):
     """Erosion outside the patch, in the box around the patch and this step's changes plus ``margin_nodes``
     (the rest of the window was left within the repose angle by earlier steps), into ``d_height``. Returns
-    the sweeps used."""
+    the sweeps used. ``box`` holds this step's changes."""
     ni, nj = heights.shape
     lo_a, hi_a, lo_b, hi_b = ni, -1, nj, -1
-    for a in range(ni):
-        for b in range(nj):
+    for a in range(box[0], box[1]):
+        for b in range(box[2], box[3]):
             if d_height[a, b] != 0.0 or touched[a, b]:  # changed, or in the patch (nodes leave it at its edges)
                 lo_a, hi_a, lo_b, hi_b = min(lo_a, a), max(hi_a, a), min(lo_b, b), max(hi_b, b)
     if hi_a < 0:
@@ -732,20 +757,33 @@ def scm_body_step(body, centre, rotation, velocity, omega, heights, initial_heig
     rim point over a node in contact below the undisturbed surface ``initial_heights`` (grousers not counted).
     """
     ni, nj = heights.shape
-    deltas = np.zeros((N_CHANGED_LAYERS, ni, nj))
+    out, deltas = np.zeros(OUT_SIZE), np.zeros((N_CHANGED_LAYERS, ni, nj))
+    scm_body_step_into(body, centre, rotation, velocity, omega, heights, initial_heights, plastic, shear_x, shear_y,
+                       i0, j0, x_min, y_min, spacing, geometry, soil, model, step_s, out, deltas)
+    return out, deltas
+
+
+@njit
+def scm_body_step_into(body, centre, rotation, velocity, omega, heights, initial_heights, plastic, shear_x, shear_y,
+                       i0, j0, x_min, y_min, spacing, geometry, soil, model, step_s, out, deltas):
+    """scm_body_step into the caller's ``out`` (OUT_SIZE) and ``deltas`` (N_CHANGED_LAYERS, ni, nj), both
+    overwritten: the slave's per-step form, no result arrays made."""
+    ni, nj = heights.shape
+    out[:] = 0.0
+    deltas[:] = 0.0
     d_height, d_plastic, d_shear_x, d_shear_y = deltas[0], deltas[1], deltas[2], deltas[3]
-    out = np.zeros(OUT_SIZE)
     force, torque, diagnostics = out[OUT_FORCE:OUT_FORCE + 3], out[OUT_TORQUE:OUT_TORQUE + 3], out[OUT_DIAGNOSTICS:]
     if ni == 0 or nj == 0:
-        return out, deltas
+        return
     fx, fy, ax, ay, spin, v_forward = _heading_frame(rotation, velocity, omega)
     radius, width, grouser_height, corners, u_range, active = _body_outline(body, rotation, fx, fy, geometry, spacing)
+    box = _footprint_box(centre, fx, fy, radius, width, grouser_height, i0, j0, x_min, y_min, spacing, ni, nj)
     node_u, node_l, node_depth, on_grouser, bottom, point_w, rim_w, in_contact = _body_bottom(
         body, centre, fx, fy, ax, ay, radius, width, grouser_height, corners, u_range, active, heights, i0, j0, x_min,
-        y_min, spacing)
+        y_min, spacing, box)
     (cover, depth, centre_depth, point_u, point_l, rim_slope, rim_facet, touched, m0, mu1, mu2, ml1, ml2, front,
      rear) = _covered_cells(body, centre, fx, fy, radius, width, heights, i0, j0, x_min, y_min, spacing, node_u,
-                            node_l, node_depth, on_grouser, bottom, in_contact, point_w)
+                            node_l, node_depth, on_grouser, bottom, in_contact, point_w, box)
     cell_area = spacing * spacing
     characteristic = displaced = compaction = 0.0
     contact_nodes = 0
@@ -757,7 +795,7 @@ def scm_body_step(body, centre, rotation, velocity, omega, heights, initial_heig
             body, centre, velocity, omega, fx, fy, ax, ay, spin, v_forward, radius, heights, initial_heights, plastic,
             shear_x, shear_y, spacing, step_s, soil, model, k_eq, elastic, elastic_damping, horizon, cover, depth,
             centre_depth, point_u, point_l, point_w, rim_w, rim_slope, rim_facet, in_contact, touched, d_height,
-            d_plastic, d_shear_x, d_shear_y, force, torque, diagnostics)
+            d_plastic, d_shear_x, d_shear_y, force, torque, diagnostics, box)
         diagnostics[D_CONTACT_LENGTH] = max(front - rear, 0.0) if front > rear else length
         # the patch's front edge (cut to a quarter cell by the sub-samples) on the rim
         diagnostics[D_ENTRY_ANGLE] = (math.asin(min(max(front, 0.0) / radius, 1.0)) if body == BODY_WHEEL and front > rear
@@ -765,8 +803,9 @@ def scm_body_step(body, centre, rotation, velocity, omega, heights, initial_heig
     bulldozed = 0.0
     if model[M_BULLDOZING] > 0.5 and displaced > 0.0:
         bulldozed = _bulldoze(in_contact, plastic, heights, bottom, displaced, cell_area, model[M_FLOW_FRACTION],
-                              d_height, d_plastic)
-    sweeps = _erode_region(heights, d_height, touched, in_contact, spacing, soil, model) if model[M_EROSION] > 0.5 else 0
+                              d_height, d_plastic, _grown(box, ni, nj))
+    sweeps = (_erode_region(heights, d_height, touched, in_contact, spacing, soil, model, _grown(box, ni, nj))
+              if model[M_EROSION] > 0.5 else 0)
     diagnostics[D_CONTACT_NODES] = contact_nodes
     diagnostics[D_CONTACT_AREA] = m0
     diagnostics[D_CHARACTERISTIC_WIDTH] = characteristic
@@ -777,7 +816,6 @@ def scm_body_step(body, centre, rotation, velocity, omega, heights, initial_heig
     diagnostics[D_DRAWBAR_PULL] = force[0] * fx + force[1] * fy
     diagnostics[D_SHEAR_THRUST] = diagnostics[D_DRAWBAR_PULL] + compaction  # the shear's part of the forward force
     diagnostics[D_COMPACTION_RESISTANCE] = compaction
-    return out, deltas
 
 
 def soil_vector(soil: SoilParameters) -> np.ndarray:
@@ -880,20 +918,34 @@ class ScmSlave(ContactSlave):
         self.geometry = wheel_geometry(wheel, self.params)
         self.soil_values = soil_vector(self.soil)
         self.model_values = model_vector(self.params, max(wheel.supported_mass_kg, wheel.mass_kg))
+        self._result = None
 
     def do_step(self, step):
+        """The same StepResult every step while the window keeps its shape (its arrays overwritten): valid
+        until the next do_step."""
         state, window = step.state, step.window
         layers = window.layers
-        out, deltas = scm_body_step(
+        heights = layers[HEIGHT_LAYER]
+        result, out, deltas = self._result_for(heights.shape)
+        scm_body_step_into(
             BODY_WHEEL, state.position_m, state.rotation, state.velocity_m_per_s, state.angular_velocity_rad_per_s,
-            layers[HEIGHT_LAYER], layers[INITIAL_HEIGHT_LAYER], layers[LAYER_PLASTIC], layers[LAYER_SHEAR_X],
-            layers[LAYER_SHEAR_Y], window.i0, window.j0, window.x_min_m, window.y_min_m, window.spacing_m,
-            self.geometry, self.soil_values, self.model_values, step.step_s)
+            heights, layers[INITIAL_HEIGHT_LAYER], layers[LAYER_PLASTIC], layers[LAYER_SHEAR_X], layers[LAYER_SHEAR_Y],
+            window.i0, window.j0, window.x_min_m, window.y_min_m, window.spacing_m, self.geometry, self.soil_values,
+            self.model_values, step.step_s, out, deltas)
         axle = state.rotation[:, 1]
         spin = float(state.angular_velocity_rad_per_s.dot(axle))
         forward = cross3(axle, _UP)  # np.cross costs ~10 us per call, the compiled one ~1 us
         out[OUT_SLIP] = slip_ratio(spin, self.wheel.radius_m, float(state.velocity_m_per_s.dot(forward)),
                                    self.params.slip_speed_eps_m_per_s)
-        # diagnostics: slip, then DIAGNOSTIC_LAYOUT (the declared order)
-        return StepResult(Wrench(out[OUT_FORCE:OUT_FORCE + 3], out[OUT_TORQUE:OUT_TORQUE + 3]), out[OUT_SLIP:],
-                          dict(zip(CHANGED_LAYERS, deltas)))
+        return result
+
+    def _result_for(self, shape):
+        """The step's result and the kernel's output arrays it wraps, made again only when the window's shape
+        changes (at the terrain's edge, or as the wheel yaws)."""
+        if self._result is None or self._result[2].shape[1:] != shape:
+            out, deltas = np.zeros(OUT_SIZE), np.zeros((N_CHANGED_LAYERS, *shape))
+            # diagnostics: slip, then DIAGNOSTIC_LAYOUT (the declared order)
+            result = StepResult(Wrench(out[OUT_FORCE:OUT_FORCE + 3], out[OUT_TORQUE:OUT_TORQUE + 3]), out[OUT_SLIP:],
+                                dict(zip(CHANGED_LAYERS, deltas)))
+            self._result = (result, out, deltas)
+        return self._result

@@ -7,7 +7,7 @@ import pytest
 
 from contact_slaves.scm import (BODY_PLATE, BODY_WHEEL, DIAGNOSTIC_LAYOUT, LAYER_PLASTIC, LAYER_SHEAR_X, OUT_DIAGNOSTICS,
                                 LAYER_SHEAR_Y, ScmParameters, ScmSlave, erode, model_vector, node_pressure,
-                                scm_body_step, soil_vector, step_body_on_terrain, wheel_geometry)
+                                _footprint_box, scm_body_step, soil_vector, step_body_on_terrain, wheel_geometry)
 from cosim_app.config import soil_presets
 from cosim.contract import TERRAIN_WINDOW, WheelSpec, WheelState, units_from_name
 from cosim.slave import SlaveProxy
@@ -381,3 +381,54 @@ def test_footprint_window_holds_everything_the_kernel_samples(normal_direction):
     for a, b in zip(exact_deltas, padded_deltas):
         np.testing.assert_array_equal(a, b[3:-3, 3:-3])
         assert not b[:3].any() and not b[-3:].any() and not b[:, :3].any() and not b[:, -3:].any()
+
+
+def test_footprint_box_holds_every_footprint_node_of_a_yawed_wheel():
+    """Every pass of the kernel visits only _footprint_box: it must hold every node with |u| < R + h_g + dx/2
+    and |l| < b/2 + dx/2 (the footprint test of _body_bottom), counted here node by node."""
+    spacing, radius, width, grouser = 0.01, 0.125, 0.125, 0.01
+    for yaw_deg in (0.0, 17.0, 45.0, 90.0, 151.0, -63.0):
+        fx, fy = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
+        centre = np.array([0.503, -0.0047, 0.1])
+        i0, j0, ni, nj = 20, 10, 60, 60
+        a0, a1, b0, b1 = _footprint_box(centre, fx, fy, radius, width, grouser, i0, j0, 0.0, -0.4, spacing, ni, nj)
+        inside = set()
+        for a in range(ni):
+            for b in range(nj):
+                x, y = (i0 + a) * spacing - centre[0], -0.4 + (j0 + b) * spacing - centre[1]
+                if abs(x * fx + y * fy) < radius + grouser + 0.5 * spacing and abs(-x * fy + y * fx) < 0.5 * (width + spacing):
+                    inside.add((a, b))
+        assert len(inside) > 300
+        assert all(a0 <= a < a1 and b0 <= b < b1 for a, b in inside), yaw_deg
+        assert (a1 - a0) * (b1 - b0) < 0.5 * ni * nj  # and not the whole window
+
+
+def test_slave_returns_one_result_per_window_shape_with_the_kernel_values():
+    """ScmSlave.do_step writes the kernel's result into the same StepResult every step (valid until the next
+    step), equal to the allocating scm_body_step on the same window; a window of another shape gets its own."""
+    terrain = flat_terrain((0.0, 2.0), (-0.2, 0.2), 0.01, soil=SOILS["paper_table1"])
+    proxy = SlaveProxy("w", ScmSlave())
+    spec = WheelSpec("w", 0.125, 0.125, 2.0, 12, 0.01, 25.0, 1.62)
+    proxy.setup(spec, terrain)
+    proxy.start(0.0)
+    slave = proxy.slave
+    results = []
+    for n, x in enumerate((1.003, 1.0042, 1.0055, 1.97)):  # the last one's window is cut at the terrain's edge
+        state = WheelState("w", n * 1e-3, np.array([x, 0.0, 0.11 - 1e-4 * n]), np.eye(3), np.array([0.1, 0.0, -0.1]),
+                           np.array([0.0, 1.0, 0.0]))
+        window = proxy._window(state)
+        out, deltas = scm_body_step(BODY_WHEEL, state.position_m, state.rotation, state.velocity_m_per_s,
+                                    state.angular_velocity_rad_per_s, *window.layers.values(), window.i0, window.j0,
+                                    window.x_min_m, window.y_min_m, window.spacing_m, slave.geometry,
+                                    slave.soil_values, slave.model_values, 1e-3)
+        result = proxy.do_step(n * 1e-3, 1e-3, state)
+        np.testing.assert_array_equal(result.wrench.force_N, out[0:3])
+        np.testing.assert_array_equal(result.wrench.torque_Nm, out[3:6])
+        np.testing.assert_array_equal(result.diagnostics[1:], out[OUT_DIAGNOSTICS:])
+        for delta, expected in zip(result.terrain_changes.values(), deltas):
+            np.testing.assert_array_equal(delta, expected)
+        assert np.abs(deltas[0]).max() > 0.0
+        results.append(result)
+        terrain.commit()
+    assert results[0] is results[1] is results[2] and results[3] is not results[0]
+    assert results[3].terrain_changes["height"].shape[0] < results[0].terrain_changes["height"].shape[0]

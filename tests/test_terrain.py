@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from cosim.terrain import HeightField, HeightMapError, flat_terrain, load_height_map, ramp_terrain
+from cosim.terrain import HeightField, HeightMapError, add_block, flat_terrain, load_height_map, ramp_terrain
 
 
 def test_ramp_height_and_normal_are_exact_on_the_plane():
@@ -197,3 +197,24 @@ def test_layer_windows_are_read_only_live_views():
     assert window["height"][1, 1] == 0.25 and window["initial_height"][1, 1] == 0.5  # the undisturbed surface stays
     terrain.heights[2, 3] = 0.75  # the terrain itself stays writable
     assert window["height"][0, 0] == 0.75
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_commit_adds_blocks_as_numpy_does(dtype):
+    """The compiled add of commit (add_block) gives numpy's in-place add bit for bit, float64 deltas onto a
+    float32 layer rounded as numpy's same-kind cast, for a contiguous block and a strided view."""
+    rng = np.random.default_rng(7)
+    terrain = flat_terrain((0.0, 1.0), (0.0, 0.5), 0.01)
+    layer = terrain.layer("soil_state", dtype)
+    layer[:] = rng.normal(size=layer.shape).astype(dtype)
+    expected = layer.copy()
+    blocks = [("b", 3, 4, rng.normal(size=(43, 29)) * 1e-3), ("a", 10, 9, (rng.normal(size=(40, 60)) * 1e-3)[::2, ::3])]
+    for owner, i0, j0, delta in blocks:
+        terrain.stage_window_changes(owner, i0, j0, {"soil_state": delta})
+    for owner, i0, j0, delta in sorted(blocks):
+        expected[i0:i0 + delta.shape[0], j0:j0 + delta.shape[1]] += delta
+    terrain.commit()
+    assert layer.dtype == dtype and layer.tobytes() == expected.tobytes()
+    block = np.full((2, 2), 0.5)
+    add_block(layer, 0, 0, block)
+    assert layer[1, 1] == expected[1, 1] + dtype(0.5) and layer[2, 2] == expected[2, 2]
