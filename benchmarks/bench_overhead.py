@@ -1,4 +1,4 @@
-"""The per-step exchange overhead of the co-simulation loop, against Exudyn alone (issue 11, item 1).
+"""The per-step exchange overhead of the co-simulation loop against Exudyn alone, and its jitter (issue 11, items 1, 4).
 
 One run on the paper rover (examples/paper_rover.yaml: planar, 1 ms communication steps). Every figure is
 cpu/sim (time.process_time seconds per simulated second, stepping only) and its ratio to (a):
@@ -22,12 +22,29 @@ terrain.commit, master.apply_wrenches (loads) and every observer's on_step (obse
 instrumented run's cpu per step minus their sum (Exudyn's integration, the pre-step callback, the
 orchestrator's own code). The timers add their own cost (about 0.1-0.2 us per wrapped call), so the
 instrumented total is above the un-instrumented one.
-Usage: python benchmarks/bench_overhead.py [--repeats N] [--end-time S] [--record-time S] [--json PATH]
+Jitter (issue 11, item 4), skipped with ``--jitter-time 0``: (c) and (d) over ``--jitter-time`` simulated seconds
+(the scenario's end time changed, nothing else: a run that stops early, e.g. the rover leaving the terrain, is
+measured over the steps it did and the reason printed). An observer called every step, last in the list,
+reads perf_counter and process_time (about 1.7 us) into preallocated arrays; a step's time is the difference
+between consecutive calls: one whole communication period (Exudyn's integration, the exchange, the observers
+due at that step, and the young-generation collection the orchestrator makes after the step before). The
+final call, after the solver returned, is left out. Printed for wall and CPU time: p50, p99, p99.9 (numpy's
+linear percentiles), max in us and the steps above 1 ms; the collector's runs in the loop (timed with
+gc.callbacks, charged to the period they fall in); of the steps above 1 ms wall, how many also took more than
+1 ms of CPU (the rest waited: other processes on the cores, blocking I/O), had a collection, or had observers
+(each observer's on_step timed) above 0.5 ms; and the largest steps by step number. Each case runs twice:
+with the orchestrator's collector policy (paused for the run, set-up frozen, young generation collected every
+GC_EVERY_STEPS steps) and with Python's default collector (cosim.orchestrator.garbage_collected_between_steps
+replaced by contextlib.nullcontext and GC_EVERY_STEPS by sys.maxsize for that run: only step 0 collects).
+Usage: python benchmarks/bench_overhead.py [--repeats N] [--end-time S] [--record-time S] [--jitter-time S]
+       [--json PATH]
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import copy
+import gc
 import inspect
 import json
 import statistics
@@ -44,11 +61,13 @@ import exudyn as exu
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+import cosim.orchestrator as orchestrator_module  # noqa: E402
 import cosim_app.scenario as scenario_module  # noqa: E402
 from contact_slaves.bekker import BekkerSlave, bekker_wheel_step  # noqa: E402
 from contact_slaves.scm import (BODY_WHEEL, HEIGHT_LAYER, INITIAL_HEIGHT_LAYER, LAYER_PLASTIC,  # noqa: E402
                                 LAYER_SHEAR_X, LAYER_SHEAR_Y, ScmSlave, scm_body_step)
 from cosim.contract import WheelState  # noqa: E402
+from cosim.errors import SimulationError  # noqa: E402
 from cosim.slave import SlaveProxy  # noqa: E402
 from cosim_app.config import parse_scenario  # noqa: E402
 from cosim_app.registry import make_slave  # noqa: E402
@@ -131,6 +150,26 @@ class _TimedObserver:
         return getattr(self._observer, name)
 
 
+@contextlib.contextmanager
+def orchestrator_patched(wrap_observer, prepare=lambda orchestrator: None):
+    """run_parts' orchestrator, for the runs inside the block, with every observer replaced by
+    wrap_observer(observer) and prepare(orchestrator) called once it is built."""
+    plain = scenario_module.FixedStepOrchestrator
+
+    class PatchedOrchestrator(plain):
+        def __init__(self, *args, **kwargs):
+            bound = inspect.signature(plain.__init__).bind(self, *args, **kwargs)
+            bound.arguments["observers"] = [wrap_observer(o) for o in bound.arguments.get("observers", ())]
+            super().__init__(*bound.args[1:], **bound.kwargs)
+            prepare(self)
+
+    scenario_module.FixedStepOrchestrator = PatchedOrchestrator
+    try:
+        yield
+    finally:
+        scenario_module.FixedStepOrchestrator = plain
+
+
 def instrumented_run(data: dict, out: Path) -> dict:
     """Per-step microseconds of each component, the instrumented cpu per step and the rest."""
     timers = _Timers()
@@ -141,22 +180,13 @@ def instrumented_run(data: dict, out: Path) -> dict:
     master.apply_wrenches = timers.wrap("loads", master.apply_wrenches)
     terrain.commit = timers.wrap("terrain commit", terrain.commit)
     for proxy in parts.slaves:
-        proxy.do_step = timers.wrap("slaves", proxy.do_step)
-    plain = scenario_module.FixedStepOrchestrator
+        proxy.do_step = timers.wrap("slaves", proxy.do_step)  # bound by the orchestrator when run() starts
 
-    class TimedOrchestrator(plain):
-        def __init__(self, *args, **kwargs):
-            bound = inspect.signature(plain.__init__).bind(self, *args, **kwargs)
-            bound.arguments["observers"] = [_TimedObserver(o, timers) for o in bound.arguments.get("observers", ())]
-            super().__init__(*bound.args[1:], **bound.kwargs)
-            if hasattr(self, "_check_on_terrain"):
-                self._check_on_terrain = timers.wrap("on-terrain check", self._check_on_terrain)
+    def time_on_terrain_check(orchestrator):
+        orchestrator._check_on_terrain = timers.wrap("on-terrain check", orchestrator._check_on_terrain)
 
-    scenario_module.FixedStepOrchestrator = TimedOrchestrator
-    try:
+    with orchestrator_patched(lambda o: _TimedObserver(o, timers), time_on_terrain_check):
         summary = run_parts(parts, out, progress=False)
-    finally:
-        scenario_module.FixedStepOrchestrator = plain
     steps = summary["steps"]
     per_step = {k: v / steps * 1e6 for k, v in timers.seconds.items()}
     total = summary["cpu_per_sim"] * data["simulation"]["communication_step_s"] * 1e6
@@ -167,15 +197,13 @@ def instrumented_run(data: dict, out: Path) -> dict:
 
 # -- (f) the kernels alone on recorded states -----------------------------------------------------------
 class _StateRecorder:
-    """Copies every wheel state of every step (the orchestrator may reuse its arrays)."""
+    """Copies every wheel state of every step (a state is valid only until the master's next wheel_states)."""
 
     def __init__(self):
         self.steps = []
 
     def on_step(self, n, t_s, states, results, master):
-        self.steps.append((t_s, [WheelState(s.wheel_id, s.time_s, np.array(s.position_m), np.array(s.rotation),
-                                            np.array(s.velocity_m_per_s), np.array(s.angular_velocity_rad_per_s))
-                                 for s in states]))
+        self.steps.append((t_s, [s.copy() for s in states]))
 
     def close(self, error):
         pass
@@ -242,6 +270,196 @@ def replay(data: dict, steps) -> dict:
                              for p in proxies}}
 
 
+# -- jitter: the wall time of every macro step -----------------------------------------------------------
+JITTER_CASES = {"(c) bekker-bekker": "paper_rover.yaml", "(d) scm-bekker": "scm_bekker.yaml"}
+STEP_LIMIT_S = 1e-3  # one 1 ms communication step: what real time at 1 kHz allows
+LARGEST_SHOWN = 8
+
+
+class _StepWallClock:
+    """Observer, last in the list and called every step: the wall and the process CPU clock at each on_step of
+    the solver's loop into preallocated arrays, and the collector's seconds (gc.callbacks, ``on_gc``) per
+    period. Period n is called_s[n] - called_s[n-1]: Exudyn's integration to t_n, step n's exchange and
+    observers, and whatever ran after step n-1's observers (the orchestrator's young-generation collection).
+    Wall minus CPU is the time the process did not run (other processes on the cores, blocking I/O)."""
+
+    every_n_steps = 1
+
+    def __init__(self, n_steps: int, wall=time.perf_counter, cpu=time.process_time):
+        self.n_steps, self.wall, self.cpu = n_steps, wall, cpu
+        self.called_s = np.full(n_steps, np.nan)
+        self.called_cpu_s = np.full(n_steps, np.nan)
+        self.gc_s = np.zeros(n_steps + 1)
+        self.gc_generation = np.full(n_steps + 1, -1, dtype=np.int8)  # the oldest collected; -1: none
+        self.n = -1  # the last step seen; the period in progress is n + 1
+        self._gc_start_s = 0.0
+
+    def on_step(self, n, t_s, states, results, master):
+        if n < self.n_steps:  # the final call comes after the solver returned: not a period of the loop
+            self.called_s[n] = self.wall()
+            self.called_cpu_s[n] = self.cpu()
+            self.n = n
+
+    def on_gc(self, phase, info):
+        if phase == "start":
+            self._gc_start_s = self.wall()
+            return
+        k = self.n + 1
+        self.gc_s[k] += self.wall() - self._gc_start_s
+        self.gc_generation[k] = max(self.gc_generation[k], info["generation"])
+
+    def periods_s(self) -> np.ndarray:
+        """Wall seconds of periods 1..n (element i is period i + 1)."""
+        return np.diff(self.called_s[:self.n + 1])
+
+    def cpu_periods_s(self) -> np.ndarray:
+        return np.diff(self.called_cpu_s[:self.n + 1])
+
+    def close(self, error):
+        pass
+
+
+class _PeriodTimedObserver:
+    """An observer whose on_step seconds are added to seconds[n]; everything else is the wrapped observer's."""
+
+    def __init__(self, observer, seconds: np.ndarray):
+        self._observer, self._seconds = observer, seconds
+
+    def on_step(self, n, t_s, states, results, master):
+        t0 = time.perf_counter()
+        try:
+            self._observer.on_step(n, t_s, states, results, master)
+        finally:
+            self._seconds[n] += time.perf_counter() - t0
+
+    def __getattr__(self, name):
+        return getattr(self._observer, name)
+
+
+def percentiles_us(periods_s: np.ndarray, limit_s: float = STEP_LIMIT_S) -> dict:
+    """p50, p99, p99.9 (numpy's linear interpolation) and max in us, and how many periods exceed limit_s."""
+    if periods_s.size == 0:
+        raise ValueError("jitter: no macro step period measured (the run stopped before its second step)")
+    p50, p99, p999 = np.percentile(periods_s, (50.0, 99.0, 99.9)) * 1e6
+    return {"p50_us": float(p50), "p99_us": float(p99), "p99.9_us": float(p999),
+            "max_us": float(periods_s.max() * 1e6), "above_limit": int(np.count_nonzero(periods_s > limit_s))}
+
+
+def largest_steps(periods_s: np.ndarray, count: int) -> np.ndarray:
+    """Step numbers of the count longest periods, longest first (ties: the earlier step first)."""
+    return np.argsort(-periods_s, kind="stable")[:count] + 1
+
+
+def above_limit_causes(periods_s: np.ndarray, cpu_periods_s: np.ndarray, gc_s: np.ndarray,
+                       observers_s: np.ndarray, limit_s: float = STEP_LIMIT_S) -> dict:
+    """Of the steps above limit_s (wall): how many also spent more than limit_s of CPU, had a collection, or
+    had observers taking more than half the limit (gc_s, observers_s indexed by step number)."""
+    steps = np.flatnonzero(periods_s > limit_s) + 1
+    return {"steps": int(steps.size), "cpu_above_limit": int(np.count_nonzero(cpu_periods_s[steps - 1] > limit_s)),
+            "with_collection": int(np.count_nonzero(gc_s[steps] > 0)),
+            "observers_above_half_limit": int(np.count_nonzero(observers_s[steps] > limit_s / 2))}
+
+
+@contextlib.contextmanager
+def python_default_collector():
+    """For the runs inside: the orchestrator leaves Python's collector alone (its pause replaced by a null
+    context, its between-steps collection pushed to never but step 0, as n % sys.maxsize == 0 only there)."""
+    saved = orchestrator_module.garbage_collected_between_steps, orchestrator_module.GC_EVERY_STEPS
+    orchestrator_module.garbage_collected_between_steps = contextlib.nullcontext
+    orchestrator_module.GC_EVERY_STEPS = sys.maxsize
+    try:
+        yield
+    finally:
+        orchestrator_module.garbage_collected_between_steps, orchestrator_module.GC_EVERY_STEPS = saved
+
+
+COLLECTORS = {"collector paused (orchestrator)": contextlib.nullcontext,
+              "Python's default collector": python_default_collector}
+
+
+def jitter_run(data: dict, out: Path, collector) -> dict:
+    """One run with every period's wall and CPU time recorded; its figures, collector runs and largest steps."""
+    scenario = parsed(data)
+    clock = _StepWallClock(scenario.simulation.n_steps)
+    observer_s = {}
+
+    def timed(observer):
+        if observer is clock:
+            return observer
+        seconds = observer_s.setdefault(type(observer).__name__, np.zeros(scenario.simulation.n_steps + 1))
+        return _PeriodTimedObserver(observer, seconds)
+
+    stopped = None
+    gc.callbacks.append(clock.on_gc)
+    try:
+        with collector(), orchestrator_patched(timed):
+            run_scenario(scenario, out, progress=False, extra_observers=(clock,))
+    except SimulationError as exc:  # e.g. the rover left the terrain: measured over the steps it did
+        stopped = str(exc)
+    finally:
+        gc.callbacks.remove(clock.on_gc)
+    return jitter_figures(clock, observer_s, scenario.simulation.communication_step_s, stopped)
+
+
+def jitter_figures(clock: _StepWallClock, observer_s: dict, step_s: float, stopped: str | None) -> dict:
+    periods, cpu_periods = clock.periods_s(), clock.cpu_periods_s()
+    in_loop = slice(1, clock.n + 1)  # the periods measured; index 0 is the set-up before step 0
+    gc_s, generations = clock.gc_s[in_loop], clock.gc_generation[in_loop]
+    all_observers_s = sum(observer_s.values(), np.zeros_like(clock.gc_s))
+    return {"steps": int(periods.size), "simulated_s": periods.size * step_s, "stopped": stopped,
+            "wall": percentiles_us(periods), "cpu": percentiles_us(cpu_periods),
+            "collections": {f"gen {g}": int(np.count_nonzero(generations == g)) for g in range(3)},
+            "collector_ms": float(gc_s.sum() * 1e3), "largest_collection_us": float(gc_s.max(initial=0.0) * 1e6),
+            "above_limit": above_limit_causes(periods, cpu_periods, clock.gc_s, all_observers_s),
+            "largest": [_step_detail(int(n), periods, cpu_periods, clock, observer_s)
+                        for n in largest_steps(periods, LARGEST_SHOWN)]}
+
+
+def _step_detail(n: int, periods: np.ndarray, cpu_periods: np.ndarray, clock: _StepWallClock,
+                 observer_s: dict) -> dict:
+    by_observer = {name: float(seconds[n]) for name, seconds in observer_s.items() if seconds[n] > 0}
+    return {"step": n, "wall_us": float(periods[n - 1] * 1e6), "cpu_us": float(cpu_periods[n - 1] * 1e6),
+            "collector_us": float(clock.gc_s[n] * 1e6), "collector_generation": int(clock.gc_generation[n]),
+            "observers_us": sum(by_observer.values()) * 1e6,
+            "largest_observer": max(by_observer, key=by_observer.get, default=None)}
+
+
+def jitter_runs(args, tmp: Path) -> dict:
+    """Every case run with each collector policy, one after the other."""
+    results = {}
+    for case, example in JITTER_CASES.items():
+        data = scenario_data(example, args.jitter_time)
+        results[case] = {policy: jitter_run(data, tmp / "jitter", collector)
+                         for policy, collector in COLLECTORS.items()}
+    return results
+
+
+def _percentile_text(f: dict) -> str:
+    return (f"p50 {f['p50_us']:7.1f} p99 {f['p99_us']:7.1f} p99.9 {f['p99.9_us']:8.1f} max {f['max_us']:8.1f} "
+            f">1 ms {f['above_limit']:5d}")
+
+
+def print_jitter(jitter: dict, args) -> None:
+    print(f"jitter: every macro step over {args.jitter_time:g} s simulated (1 ms steps), us per period between "
+          f"consecutive observer calls (Exudyn + exchange + observers); wall, and the process's CPU")
+    for case, policies in jitter.items():
+        for policy, f in policies.items():
+            print(f"  {case} {policy}, {f['steps']} steps ({f['simulated_s']:g} s)")
+            print(f"      wall {_percentile_text(f['wall'])}")
+            print(f"      cpu  {_percentile_text(f['cpu'])}")
+            if f["stopped"]:
+                print(f"      stopped: {f['stopped']}")
+            above = f["above_limit"]
+            print(f"      collector in the loop: {', '.join(f'{k} x{v}' for k, v in f['collections'].items())}, "
+                  f"{f['collector_ms']:.2f} ms in all, largest {f['largest_collection_us']:.0f} us; of the "
+                  f"{above['steps']} steps above 1 ms wall: {above['cpu_above_limit']} above 1 ms CPU, "
+                  f"{above['with_collection']} with a collection, {above['observers_above_half_limit']} with "
+                  f"observers above 0.5 ms")
+            print("      largest (step: wall/cpu us, collector us, observers us): " + ", ".join(
+                f"{d['step']}: {d['wall_us']:.0f}/{d['cpu_us']:.0f}, {d['collector_us']:.0f}, {d['observers_us']:.0f}"
+                f"{' ' + d['largest_observer'] if d['observers_us'] >= 100 else ''}" for d in f["largest"]))
+
+
 # -- the run ---------------------------------------------------------------------------------------------
 def median_runs(args, cases: dict, tmp: Path) -> dict:
     runs = {"(a) exudyn alone": [], **{name: [] for name in cases}}
@@ -302,6 +520,8 @@ def main(argv=None) -> int:
     parser.add_argument("--end-time", type=float, default=4.0, help="simulated seconds per run")
     parser.add_argument("--record-time", type=float, default=1.0,
                         help="simulated seconds of recorded wheel states for (f)")
+    parser.add_argument("--jitter-time", type=float, default=60.0,
+                        help="simulated seconds of the jitter runs of (c) and (d); 0 skips them")
     parser.add_argument("--json", type=Path, help="also write the figures here")
     args = parser.parse_args(argv)
     cases = case_data(args.end_time)
@@ -312,7 +532,11 @@ def main(argv=None) -> int:
         runs = median_runs(args, cases, tmp)
         replays = kernel_runs(args, tmp)
         components = {name: instrumented_run(data, tmp / "instrumented") for name, data in cases.items()}
+        jitter = jitter_runs(args, tmp) if args.jitter_time > 0 else None
     results = print_table(runs, replays, components, args)
+    if jitter is not None:
+        print_jitter(jitter, args)
+        results["jitter"] = {"simulated_s": args.jitter_time, "cases": jitter}
     if args.json:
         args.json.write_text(json.dumps(results, indent=2))
     return 0
