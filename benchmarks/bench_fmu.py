@@ -6,7 +6,8 @@ rolling and sinking along a flat terrain, in one process, interleaved blocks of 
   * fmpy public: fmpy's setReal/doStep/getReal (FMI 3.0: setFloat64/doStep/getFloat64; getBoolean where
     Booleans are mapped) with the value references and the values the adapter sends (recorded from it);
   * fmpy fmi2*/fmi3*: fmpy's wrappers of the C functions on preallocated ctypes arrays (the "bare" of the issue);
-  * C calls: the FMU's C functions through ctypes, no fmpy Python layer (the floor of any Python adapter);
+  * C calls: the FMU's C functions through ctypes without argument conversion, every argument a ctypes
+    object (no fmpy Python layer; the floor of a Python adapter, which the adapter's exchange is);
   * adapter: FmuSlave.do_step on the StepInput the proxy builds (state and plane -> inputs, exchange, outputs
     -> wrench and diagnostics, checks), and the same through its SlaveProxy (+ contact plane, result checks);
 printed as ratios to fmpy public (the target) and to fmpy fmi2*/fmi3*; and, for the paper rover over
@@ -23,7 +24,7 @@ import statistics
 import sys
 import tempfile
 import time
-from ctypes import c_double, c_uint32, pointer
+from ctypes import CFUNCTYPE, c_double, c_int, c_size_t, c_uint32, c_void_p, cast, pointer
 from pathlib import Path
 
 import numpy as np
@@ -133,47 +134,49 @@ class StepTimers:
         return self._timed(step)
 
     def fmpy_wrappers(self):
-        return self._ctypes_calls(self.fmu)
+        return self._ctypes_calls(lambda name: getattr(self.fmu, name), int, float)
 
     def c_calls(self):
-        return self._ctypes_calls(self.fmu.dll)
+        """The C functions without ctypes' argument conversion, every argument a ctypes object of its C type."""
+        def raw(name):
+            return CFUNCTYPE(c_int)(cast(getattr(self.fmu.dll, name), c_void_p).value)
+        return self._ctypes_calls(raw, c_size_t, c_double)
 
-    def _ctypes_calls(self, functions):
-        """set/doStep/get on preallocated ctypes arrays, through fmpy's wrappers (the FMU object) or directly
-        (its dll: the same C functions, ctypes argument conversion only)."""
-        component = self.fmu.component
-        n_in, n_out, n_bool = len(self.vr_in), len(self.vr_out), len(self.vr_bool)
-        vr_in, vr_out, vr_bool = (c_uint32 * n_in)(*self.vr_in), (c_uint32 * n_out)(*self.vr_out), \
-            (c_uint32 * n_bool)(*self.vr_bool)
-        out = (c_double * n_out)()
-        self.items = [(c_double * n_in)(*values) for values in self.inputs]
+    def _ctypes_calls(self, function, size, real):
+        """set/doStep/get on preallocated ctypes arrays: fmpy's fmi2*/fmi3* wrappers (Python sizes and times)
+        or the bare C functions (ctypes sizes and times)."""
+        component = self.fmu.component if size is int else c_void_p(self.fmu.component)
+        n_in, n_out, n_bool = (size(len(v)) for v in (self.vr_in, self.vr_out, self.vr_bool))
+        vr_in, vr_out, vr_bool = ((c_uint32 * len(v))(*v) for v in (self.vr_in, self.vr_out, self.vr_bool))
+        out, h, booleans = (c_double * len(self.vr_out))(), real(STEP_S), len(self.vr_bool) > 0
+        self.items = [(c_double * len(self.vr_in))(*values) for values in self.inputs]
         if self.fmi2:
             from fmpy.fmi2 import fmi2Boolean
 
-            set_real, do_step, get_real, get_bool = (getattr(functions, f"fmi2{name}") for name in
+            set_real, do_step, get_real, get_bool = (function(f"fmi2{name}") for name in
                                                      ("SetReal", "DoStep", "GetReal", "GetBoolean"))
-            booleans = (fmi2Boolean * n_bool)()
+            bool_values, no_set_prior = (fmi2Boolean * len(self.vr_bool))(), fmi2Boolean(1)
 
             def step(t_s, values):
                 set_real(component, vr_in, n_in, values)
-                do_step(component, t_s, STEP_S, 1)
+                do_step(component, real(t_s), h, no_set_prior)
                 get_real(component, vr_out, n_out, out)
-                if n_bool:
-                    get_bool(component, vr_bool, n_bool, booleans)
+                if booleans:
+                    get_bool(component, vr_bool, n_bool, bool_values)
         else:
             from fmpy.fmi3 import fmi3Boolean, fmi3Float64
 
-            set_float, do_step, get_float, get_bool = (getattr(functions, f"fmi3{name}") for name in
+            set_float, do_step, get_float, get_bool = (function(f"fmi3{name}") for name in
                                                        ("SetFloat64", "DoStep", "GetFloat64", "GetBoolean"))
-            booleans = (fmi3Boolean * n_bool)()
+            bool_values, no_set_prior = (fmi3Boolean * len(self.vr_bool))(), fmi3Boolean(True)
             flags, last = [pointer(fmi3Boolean()) for _ in range(3)], pointer(fmi3Float64())
 
             def step(t_s, values):
                 set_float(component, vr_in, n_in, values, n_in)
-                do_step(component, t_s, STEP_S, True, flags[0], flags[1], flags[2], last)
+                do_step(component, real(t_s), h, no_set_prior, flags[0], flags[1], flags[2], last)
                 get_float(component, vr_out, n_out, out, n_out)
-                if n_bool:
-                    get_bool(component, vr_bool, n_bool, booleans, n_bool)
+                if booleans:
+                    get_bool(component, vr_bool, n_bool, bool_values, n_bool)
         return self._timed(step)
 
     def adapter(self):

@@ -44,9 +44,10 @@ from xml.etree import ElementTree
 
 import numpy as np
 
-from .contract import (CONTACT_PLANE, DIMENSIONLESS, NO_TERRAIN, TORQUE_UNITS, Diagnostic, SlaveInfo, StepResult,
-                       Wrench, units_from_name)
+from .contract import (CONTACT_PLANE, DIMENSIONLESS, NO_TERRAIN, PLANE_SIZE, TORQUE_UNITS, Diagnostic, SlaveInfo,
+                       StepResult, Wrench, units_from_name)
 from .errors import ConfigError, SimulationError
+from ._jit import njit
 from .slave import ContactSlave, all_finite
 
 LOG = logging.getLogger("cosim.fmu")
@@ -434,8 +435,9 @@ class FmuSlave(ContactSlave):
         bools = [n for n in diagnostic_outputs if n in booleans]
         self.output_names = reals + bools
         self._bind_calls(input_refs, [refs[n] for n in reals], [refs[n] for n in bools])
-        inputs = np.ctypeslib.as_array(self._in_values)
-        self._fills = _input_fills(config.inputs, inputs)
+        inputs = self._inputs = np.ctypeslib.as_array(self._in_values)
+        self._plan, self._rotated_inputs = _input_plan(config.inputs, inputs)
+        self._no_plane = np.zeros(PLANE_SIZE)  # what write_inputs reads when no terrain input is mapped
         inputs[len(inputs) - len(soil_inputs):] = [soil_value[s] for s in soil_inputs]  # constant: written once
         self._bind_outputs(diagnostic_outputs, reals, bools)
 
@@ -574,8 +576,10 @@ class FmuSlave(ContactSlave):
         t_s = self.time_s = step.t_s
         state, plane = step.state, step.plane
         try:
-            for fill in self._fills:
-                fill(state, plane)
+            write_inputs(self._inputs, self._plan, state.position_m, state.rotation, state.velocity_m_per_s,
+                         state.angular_velocity_rad_per_s, self._no_plane if plane is None else plane.values)
+            for vector, target in self._rotated_inputs:
+                getattr(state, vector).dot(state.rotation, target)  # rotation.T @ vector bit for bit, faster
             self._exchange(t_s, step.step_s)
         except SimulationError:
             self.initialised = False
@@ -600,25 +604,44 @@ class FmuSlave(ContactSlave):
         return exc.function if isinstance(exc, FMICallException) else self._call_names[0]
 
 
+def _c_function(fmu, name):
+    """The FMU's C function ``name`` called without ctypes' per-argument conversion (fmpy's argtypes): every
+    argument is then passed as a ctypes object of the exact C type, which saves about 1 us per call."""
+    from ctypes import CFUNCTYPE, c_int, c_void_p, cast
+
+    return CFUNCTYPE(c_int)(cast(getattr(fmu.dll, name), c_void_p).value)
+
+
+def _c_sizes(*arrays):
+    from ctypes import c_size_t
+
+    return tuple(c_size_t(len(a)) for a in arrays)
+
+
 def _fmi2_exchange(fmu, vr_in, in_values, vr_out, out_values, vr_bool, bool_values):
     """set inputs, doStep, get outputs (and Booleans), each status checked as fmpy checks it."""
+    from ctypes import c_double, c_void_p
+
     from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import fmi2Boolean
 
-    set_real, do_step, get_real, get_bool = fmu.dll.fmi2SetReal, fmu.dll.fmi2DoStep, fmu.dll.fmi2GetReal, \
-        fmu.dll.fmi2GetBoolean
-    component, n_in, n_out, n_bool = fmu.component, len(vr_in), len(vr_out), len(vr_bool)
+    set_real, do_step, get_real, get_bool = (_c_function(fmu, f"fmi2{name}") for name in
+                                             ("SetReal", "DoStep", "GetReal", "GetBoolean"))
+    component, t, h, no_set_prior = c_void_p(fmu.component), c_double(), c_double(), fmi2Boolean(1)
+    (n_in, n_out, n_bool), booleans = _c_sizes(vr_in, vr_out, vr_bool), len(vr_bool) > 0
 
-    def exchange(t, h):
+    def exchange(t_s, step_s):
+        t.value, h.value = t_s, step_s
         status = set_real(component, vr_in, n_in, in_values)
         if status > _WARNING:
             raise FMICallException("fmi2SetReal", status)
-        status = do_step(component, t, h, 1)
+        status = do_step(component, t, h, no_set_prior)
         if status > _WARNING:
             raise FMICallException("fmi2DoStep", status)
         status = get_real(component, vr_out, n_out, out_values)
         if status > _WARNING:
             raise FMICallException("fmi2GetReal", status)
-        if n_bool:
+        if booleans:
             status = get_bool(component, vr_bool, n_bool, bool_values)
             if status > _WARNING:
                 raise FMICallException("fmi2GetBoolean", status)
@@ -626,86 +649,81 @@ def _fmi2_exchange(fmu, vr_in, in_values, vr_out, out_values, vr_bool, bool_valu
 
 
 def _fmi3_exchange(fmu, name, vr_in, in_values, vr_out, out_values, vr_bool, bool_values):
-    from ctypes import pointer
+    from ctypes import c_double, c_void_p, pointer
 
     from fmpy.fmi1 import FMICallException
     from fmpy.fmi3 import fmi3Boolean, fmi3Float64
 
-    set_float, do_step, get_float, get_bool = fmu.dll.fmi3SetFloat64, fmu.dll.fmi3DoStep, fmu.dll.fmi3GetFloat64, \
-        fmu.dll.fmi3GetBoolean
-    component, n_in, n_out, n_bool = fmu.component, len(vr_in), len(vr_out), len(vr_bool)
-    event, terminate, early = (pointer(fmi3Boolean()) for _ in range(3))
-    last = pointer(fmi3Float64())
+    set_float, do_step, get_float, get_bool = (_c_function(fmu, f"fmi3{name}") for name in
+                                               ("SetFloat64", "DoStep", "GetFloat64", "GetBoolean"))
+    component, t, h, no_set_prior = c_void_p(fmu.component), c_double(), c_double(), fmi3Boolean(True)
+    (n_in, n_out, n_bool), booleans = _c_sizes(vr_in, vr_out, vr_bool), len(vr_bool) > 0
+    event, terminate, early, last = pointer(fmi3Boolean()), pointer(fmi3Boolean()), pointer(fmi3Boolean()), \
+        pointer(fmi3Float64())
 
-    def exchange(t, h):
+    def exchange(t_s, step_s):
+        t.value, h.value = t_s, step_s
         status = set_float(component, vr_in, n_in, in_values, n_in)
         if status > _WARNING:
             raise FMICallException("fmi3SetFloat64", status)
-        status = do_step(component, t, h, True, event, terminate, early, last)
+        status = do_step(component, t, h, no_set_prior, event, terminate, early, last)
         if status > _WARNING:
             raise FMICallException("fmi3DoStep", status)
         if terminate.contents.value:
-            raise SimulationError(f"FMU {name}: fmi3DoStep asked to terminate at t={t:.6g} s")
+            raise SimulationError(f"FMU {name}: fmi3DoStep asked to terminate at t={t_s:.6g} s")
         status = get_float(component, vr_out, n_out, out_values, n_out)
         if status > _WARNING:
             raise FMICallException("fmi3GetFloat64", status)
-        if n_bool:
+        if booleans:
             status = get_bool(component, vr_bool, n_bool, bool_values, n_bool)
             if status > _WARNING:
                 raise FMICallException("fmi3GetBoolean", status)
     return exchange
 
 
-# FMU input slots filled from the contact plane: its values' slice per quantity
-_PLANE_SLICES = {"terrain_point": 0, "terrain_normal": 3, "terrain_height": 6}
+# where an FMU input comes from: the state's arrays, then the contact plane's values (write_inputs' arguments)
+_POSITION, _ROTATION, _VELOCITY, _ANGULAR_VELOCITY, _PLANE = range(5)
+_SOURCES = {"position": _POSITION, "velocity": _VELOCITY, "angular_velocity": _ANGULAR_VELOCITY}
+_VECTORS = {"velocity": "velocity_m_per_s", "angular_velocity": "angular_velocity_rad_per_s"}
+_PLANE_START = {"terrain_point": 0, "terrain_normal": 3, "terrain_height": 6}  # in ContactPlane.values
 
 
-def _input_fills(inputs, buffer):
-    """Per mapped quantity, an in-place write of the state (or contact plane) into its slice of the FMU's
-    input buffer, in the mapping's frame; adjacent plane quantities are copied as one slice."""
-    fills, plane_runs, offset = [], [], 0
+def _input_plan(inputs, buffer):
+    """How the mapped quantities fill the FMU's input buffer: rows (source, index in it, index in the buffer)
+    for the values copied (rotation index row-major into the state's matrix), and (state vector, buffer
+    slice) for the vectors resolved in the wheel frame (rotation.T @ vector, by BLAS as ever)."""
+    rows, rotated, offset = [], [], 0
     for m in inputs:
         size = _SIZES[m.quantity]
-        if m.quantity in _PLANE_SLICES:
-            start = _PLANE_SLICES[m.quantity]
-            if plane_runs and plane_runs[-1][1] == offset and plane_runs[-1][3] == start:
-                first, _, source, _ = plane_runs.pop()
-                plane_runs.append((first, offset + size, source, start + size))
-            else:
-                plane_runs.append((offset, offset + size, start, start + size))
+        if m.quantity == "rotation":
+            transposed = m.option == "world_to_body"
+            rows += [(_ROTATION, 3 * (k % 3) + k // 3 if transposed else k, offset + k) for k in range(9)]
+        elif m.quantity in _PLANE_START:
+            rows += [(_PLANE, _PLANE_START[m.quantity] + k, offset + k) for k in range(size)]
+        elif m.frame == "wheel":
+            rotated.append((_VECTORS[m.quantity], buffer[offset:offset + size]))
         else:
-            fills.append(_state_fill(m, buffer[offset:offset + size]))
+            rows += [(_SOURCES[m.quantity], k, offset + k) for k in range(size)]
         offset += size
-    return fills + [_plane_fill(buffer[a:b], c, d) for a, b, c, d in plane_runs]
+    return np.array(rows, dtype=np.int64).reshape(-1, 3), tuple(rotated)
 
 
-def _state_fill(m, target):
-    if m.quantity == "position":
-        def fill(state, plane):
-            target[:] = state.position_m
-    elif m.quantity == "rotation":
-        target = target.reshape(3, 3)
-        if m.option == "world_to_body":
-            def fill(state, plane):
-                target[...] = state.rotation.T
+@njit
+def write_inputs(buffer, plan, position, rotation, velocity, angular_velocity, plane):
+    """The copied FMU inputs, per row of ``plan`` (see _input_plan): one compiled call instead of a numpy
+    copy per quantity."""
+    for row in range(plan.shape[0]):
+        source, i, j = plan[row, 0], plan[row, 1], plan[row, 2]
+        if source == _POSITION:
+            buffer[j] = position[i]
+        elif source == _ROTATION:
+            buffer[j] = rotation[i // 3, i % 3]
+        elif source == _VELOCITY:
+            buffer[j] = velocity[i]
+        elif source == _ANGULAR_VELOCITY:
+            buffer[j] = angular_velocity[i]
         else:
-            def fill(state, plane):
-                target[...] = state.rotation
-    else:
-        attribute = "velocity_m_per_s" if m.quantity == "velocity" else "angular_velocity_rad_per_s"
-        if m.frame == "wheel":
-            def fill(state, plane):
-                state.rotation.T.dot(getattr(state, attribute), target)  # bit for bit rotation.T @ vector
-        else:
-            def fill(state, plane):
-                target[:] = getattr(state, attribute)
-    return fill
-
-
-def _plane_fill(target, start, stop):
-    def fill(state, plane):
-        target[:] = plane.values[start:stop]
-    return fill
+            buffer[j] = plane[i]
 
 
 def _wrench_maps(mappings, outputs, wrench):
@@ -746,8 +764,15 @@ def _copied(source, target):
 
 def _as_0_or_1(booleans, target):
     def map_output(rotation):
-        np.not_equal(booleans, 0, out=target)
+        booleans_as_0_or_1(booleans, target)
     return map_output
+
+
+@njit
+def booleans_as_0_or_1(booleans, target):
+    """FMI Booleans (any non-zero is true) as 0.0/1.0 (compiled: a numpy ufunc with a cast costs 8 times more)."""
+    for i in range(booleans.size):
+        target[i] = 1.0 if booleans[i] != 0 else 0.0
 
 
 def _diagnostics_gather(diagnostics, real_positions, reals, boolean_positions, booleans):
