@@ -67,9 +67,11 @@ GC_EVERY_STEPS = 1000  # young-generation collections between steps: bounded mem
 
 @contextmanager
 def garbage_collected_between_steps():
-    """Pause automatic collection for a run: freeze what set-up made (never scanned again), restore after."""
+    """Pause automatic collection for a run: freeze what set-up made (never scanned again), restore after.
+
+    No full collection first: in a process holding numba, Exudyn and matplotlib it takes tens of ms, and what
+    it would free is only frozen until the run ends."""
     was_enabled = gc.isenabled()
-    gc.collect()
     gc.freeze()
     gc.disable()
     try:
