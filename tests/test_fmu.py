@@ -281,3 +281,136 @@ def test_exported_fmu_runs_in_fmpy_alone_and_matches_the_native_slave(tier, tmp_
     fmu.terminate()
     fmu.freeInstance()
     assert compared > 20  # most states were in loaded contact
+
+
+# -- the adapter's step: every mapping option against the formulas, one result object, its cost ------------
+def started_fmu_slave(data):
+    from cosim.contract import WheelSpec
+    from cosim.fmu import FmuSlave
+    from cosim_app.scenario import build_terrain
+
+    scenario = parse(data)
+    slave = FmuSlave(scenario.wheels[0].contact.params)
+    slave.setup(WheelSpec("front", 0.125, 0.125, 2.0, 12, 0.01, 25.0, 1.62), build_terrain(scenario.terrain).soil)
+    slave.start(0.0)
+    return slave
+
+
+def rotation_about(axis, angle):
+    """Rodrigues' rotation matrix (body -> world)."""
+    k = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    cross = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * cross + (1.0 - math.cos(angle)) * cross @ cross
+
+
+def mapped(contact, quantity, **options):
+    section = contact[quantity[0]][quantity[1]]
+    variables = section["variables"] if isinstance(section, dict) else section
+    contact[quantity[0]][quantity[1]] = {"variables": variables, **options}
+
+
+MAPPINGS = {
+    "as in the example": {},
+    "world frames, forces on the wheel": {("inputs", "rotation"): {"form": "body_to_world"},
+                                          ("inputs", "angular_velocity"): {"frame": "world"},
+                                          ("outputs", "force"): {"frame": "world", "sign": "on_wheel"},
+                                          ("outputs", "torque"): {"frame": "world", "sign": "on_wheel"}},
+    "wheel-frame velocity, mixed outputs": {("inputs", "velocity"): {"frame": "wheel"},
+                                            ("outputs", "force"): {"frame": "wheel", "sign": "on_wheel"},
+                                            ("outputs", "torque"): {"frame": "world", "sign": "cut"}},
+}
+
+
+@pytest.mark.parametrize("mapping", MAPPINGS)
+@pytest.mark.parametrize("boolean_first", [False, True], ids=["Boolean last", "Boolean first"])
+def test_adapter_step_sends_and_returns_what_the_mapping_says(fmus, mapping, boolean_first):
+    """FMU inputs read back after the step, outputs read with fmpy's public calls, against the mapping's
+    formulas (frames, forms, signs; the Boolean as 0/1 in the declared diagnostic order); every step returns
+    the same StepResult, updated."""
+    from cosim.contract import ContactPlane, StepInput, WheelState
+
+    data = fmu_scenario(fmus["penalty_contact"])
+    contact = data["rover"]["wheel_defaults"]["contact"]
+    for quantity, options in MAPPINGS[mapping].items():
+        mapped(contact, quantity, **options)
+    if boolean_first:
+        contact["diagnostics"] = {"in_contact": "in_contact", **{k: v for k, v in contact["diagnostics"].items()
+                                                                 if k != "in_contact"}}
+    slave = started_fmu_slave(data)
+    refs = {v.name: v.valueReference for v in slave.description.modelVariables}
+    forms = {m.quantity: m for m in slave.config.inputs + slave.config.outputs}
+    results = []
+    try:
+        for n, (tilt, sinkage_m) in enumerate([(0.2, 0.012), (-0.4, 0.02), (0.7, 0.005)]):
+            rotation = rotation_about([0.3, 1.0, -0.2 * n], tilt)
+            state = WheelState("front", n * 1e-3, np.array([1.0 + n * 0.01, 0.02, 0.125 - sinkage_m]), rotation,
+                               np.array([0.12, -0.01, 0.003]), np.array([0.05, 0.9, -0.02]))
+            plane = ContactPlane(np.array([1.0, 0.02, 0.0, 0.01, -0.02, math.sqrt(1 - 0.0005), 0.0, 3.0]))
+            result = slave.do_step(StepInput(n * 1e-3, 1e-3, state, plane))
+            results.append(result)
+            expected_inputs = np.concatenate([
+                state.position_m,
+                (rotation.T if forms["rotation"].option == "world_to_body" else rotation).reshape(9),
+                rotation.T @ state.velocity_m_per_s if forms["velocity"].frame == "wheel" else state.velocity_m_per_s,
+                rotation.T @ state.angular_velocity_rad_per_s if forms["angular_velocity"].frame == "wheel"
+                else state.angular_velocity_rad_per_s,
+                plane.values[0:6]])
+            sent = slave.fmu.getReal([refs[name] for m in slave.config.inputs for name in m.variables])
+            np.testing.assert_array_equal(sent, expected_inputs)
+            for quantity, value in (("force", result.wrench.force_N), ("torque", result.wrench.torque_Nm)):
+                fmu_value = np.array(slave.fmu.getReal([refs[name] for name in forms[quantity].variables]))
+                world = rotation @ fmu_value if forms[quantity].frame == "wheel" else fmu_value
+                np.testing.assert_array_equal(value, -world if forms[quantity].option == "cut" else world)
+            assert np.abs(result.wrench.force_N).max() > 1.0  # in loaded contact
+            expected_diagnostics = [float(slave.fmu.getBoolean([refs[name]])[0]) if name == "in_contact"
+                                    else slave.fmu.getReal([refs[name]])[0] for _, name in slave.config.diagnostics]
+            assert result.diagnostics.tolist() == expected_diagnostics
+            assert expected_diagnostics[0 if boolean_first else -1] == 1.0
+    finally:
+        slave.end()
+    assert all(r is results[0] for r in results)  # one preallocated result, valid until the next step
+
+
+def test_adapter_step_costs_less_than_fmpys_own_calls(fmus):
+    """The adapter's whole step (mapping both ways, checks) against fmpy's public set/doStep/get of the same
+    values: before issue 11 it cost about twice these calls, now about half (min of interleaved blocks)."""
+    import time
+
+    from cosim.contract import ContactPlane, StepInput, WheelState
+
+    slave = started_fmu_slave(fmu_scenario(fmus["penalty_contact"]))
+    refs = {v.name: v.valueReference for v in slave.description.modelVariables}
+    vr_in = [refs[name] for m in slave.config.inputs for name in m.variables]
+    vr_out = [refs[name] for m in slave.config.outputs for name in m.variables] + \
+             [refs[name] for _, name in slave.config.diagnostics if name != "in_contact"]
+    state = WheelState("front", 0.0, np.array([1.0, 0.0, 0.11]), np.eye(3), np.array([0.1, 0.0, 0.0]),
+                       np.array([0.0, 0.9, 0.0]))
+    step = StepInput(0.0, 1e-3, state, ContactPlane(np.array([1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 3.0])))
+    slave.do_step(step)
+    values, fmu, n = slave.fmu.getReal(vr_in), slave.fmu, [0]
+
+    def adapter():
+        n[0] += 1
+        step.t_s = n[0] * 1e-3
+        slave.do_step(step)
+
+    def fmpy_calls():
+        n[0] += 1
+        fmu.setReal(vr_in, values)
+        fmu.doStep(n[0] * 1e-3, 1e-3)
+        fmu.getReal(vr_out)
+        fmu.getBoolean([refs["in_contact"]])
+
+    def block_us(way, steps=300):
+        start = time.process_time()
+        for _ in range(steps):
+            way()
+        return (time.process_time() - start) / steps * 1e6
+    samples = {"adapter": [], "fmpy": []}
+    try:
+        for _ in range(7):
+            for name, way in (("adapter", adapter), ("fmpy", fmpy_calls)):
+                samples[name].append(block_us(way))
+    finally:
+        slave.end()
+    assert min(samples["adapter"]) < min(samples["fmpy"]), samples

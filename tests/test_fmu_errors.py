@@ -220,6 +220,27 @@ def test_fmu_messages_go_to_their_own_wheel(fmus, tmp_path, caplog):
     assert all(r.levelno == logging.ERROR for r in messages)
 
 
+@pytest.mark.parametrize("name, variable, kind, call", [
+    ("penalty_contact", "sinkage", "ScalarVariable", "fmi2GetReal"),
+    ("penalty_contact", "in_contact", "ScalarVariable", "fmi2GetBoolean"),
+    ("bekker_contact", "in_contact", "Boolean", "fmi3GetBoolean")])
+def test_a_failing_output_call_is_named_with_the_fmus_reason(fmus, tmp_path, name, variable, kind, call):
+    """An output's value reference the FMU does not know: the get call after doStep fails (status Error)."""
+    def unknown_reference(xml):  # FMI 3.0's ModelStructure names outputs by value reference too
+        start = xml.index(f'<{kind} name="{variable}" valueReference="') + len(f'<{kind} name="{variable}" ')
+        attribute = xml[start:xml.index('"', start + len('valueReference="')) + 1]
+        if kind == "ScalarVariable":
+            return xml[:start] + 'valueReference="999"' + xml[start + len(attribute):]
+        return xml.replace(attribute, 'valueReference="999"')
+    broken = edit_description(fmus[name], tmp_path / "unknown_reference.fmu", unknown_reference)
+    data = fmu_scenario(broken) if name == "penalty_contact" else bekker_scenario(broken)
+    contact_of(data)["record"] = ["in_contact"] if name == "bekker_contact" else []
+    with pytest.raises(SimulationError) as info:
+        run(data, tmp_path / "out")
+    assert str(info.value) == (f"FMU unknown_reference.fmu of wheel 'front': {call} failed at t=0 s: "
+                               f"{call}: unknown value reference")
+
+
 def test_fmu_status_sets_the_log_level(caplog):
     from cosim.contract import WheelSpec
 
