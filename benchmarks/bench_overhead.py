@@ -15,7 +15,8 @@ cpu/sim (time.process_time seconds per simulated second, stepping only) and its 
       (bekker_wheel_step / scm_body_step on the proxy's plane / window, cut outside the timer), summed
       over the wheels; timed with perf_counter around each call.
 Cases (a)-(e) are interleaved per repeat and medians over ``--repeats`` are printed; a warm-up run of each
-comes first (numba compilation / cache load).
+comes first (numba compilation / cache load), and (f) replays its first steps once untimed (the bare kernels'
+first call loads them).
 Per-step components of (b)-(e), from a separate instrumented run: perf_counter timers wrapped around
 master.wheel_states (state read), every proxy.do_step (slaves), the orchestrator's on-terrain check,
 terrain.commit, master.apply_wrenches (loads) and every observer's on_step (observers); "rest" is the
@@ -75,6 +76,7 @@ from cosim_app.scenario import assemble_scenario, build_master, build_terrain, r
 
 EXAMPLES = ROOT / "examples"
 CASES = ("(b) MBS floor", "(c) bekker-bekker", "(d) scm-bekker", "(e) scm-scm")
+WARM_UP_STEPS = 10  # replayed untimed before (f)'s timed replays
 COMPONENTS = ("state read", "slaves", "on-terrain check", "terrain commit", "loads", "observers")
 
 
@@ -475,6 +477,10 @@ def kernel_runs(args, tmp: Path) -> dict:
     sources = {"(f) bekker-bekker kernels": scenario_data("paper_rover.yaml", record_time),
                "(f) scm-scm kernels": scenario_data("scm_scm.yaml", record_time)}
     recorded = {name: recorded_run(data, tmp / "recorded") for name, data in sources.items()}
+    # warm-up: the run never calls the bare kernels (the slaves use their in-place forms), and their first call
+    # loads them (about 20 ms, which would land in the timed replay)
+    for name, data in sources.items():
+        replay(data, recorded[name][:WARM_UP_STEPS])
     replays = {name: [] for name in sources}
     for _ in range(args.repeats):
         for name, data in sources.items():

@@ -105,3 +105,14 @@ def test_jitter_run_reports_a_rover_leaving_the_terrain(tmp_path):
     figures = bench.jitter_run(data, tmp_path, bench.COLLECTORS["collector paused (orchestrator)"])
     assert "left the terrain" in figures["stopped"]
     assert 0 < figures["steps"] < 999
+
+
+def test_kernel_replays_are_warmed_up_untimed_first(monkeypatch, tmp_path):
+    recorded = [(k * 1e-3, ()) for k in range(100)]
+    calls = []
+    monkeypatch.setattr(bench, "recorded_run", lambda data, out: recorded)
+    monkeypatch.setattr(bench, "replay", lambda data, steps: calls.append(len(steps)) or {"steps": len(steps)})
+    args = type("Args", (), {"end_time": 1.0, "record_time": 0.1, "repeats": 2})()
+    replays = bench.kernel_runs(args, tmp_path)
+    assert calls == [bench.WARM_UP_STEPS] * 2 + [100] * 4  # the warm-ups, then the timed repeats of both sources
+    assert all(r == [{"steps": 100}] * 2 for r in replays.values())
