@@ -48,7 +48,7 @@ from .contract import (CONTACT_PLANE, DIMENSIONLESS, NO_TERRAIN, PLANE_SIZE, TOR
                        StepResult, Wrench, units_from_name)
 from .errors import ConfigError, SimulationError
 from ._jit import njit
-from .slave import ContactSlave, all_finite
+from .slave import ContactSlave
 
 LOG = logging.getLogger("cosim.fmu")
 
@@ -442,26 +442,27 @@ class FmuSlave(ContactSlave):
         self._bind_outputs(diagnostic_outputs, reals, bools)
 
     def _bind_outputs(self, diagnostic_outputs, reals, bools):
-        """The StepResult every step returns and the in-place maps into it from the FMU's output buffer: the
-        wrench, then the diagnostics in their declared order (a view of the buffer where the Booleans, if any,
-        come last; else gathered into an array of their own)."""
+        """The StepResult every step returns and how the FMU's output buffer becomes it: the wrench, then the
+        diagnostics in their declared order (a view of the buffer, the Booleans written after the reals, when
+        they come last; else gathered into an array of their own)."""
         n_real = len(reals)
         outputs = np.ctypeslib.as_array(self._out_values)
         self._real_outputs = outputs[:n_real]
-        wrench = np.zeros(6)
-        self._output_maps = _wrench_maps((self.outputs["force"], self.outputs["torque"]), outputs, wrench)
-        booleans = np.ctypeslib.as_array(self._bool_values) if bools else None
+        self._wrench = np.zeros(6)
+        self._rotated_outputs, self._wrench_plan = _wrench_plan((self.outputs["force"], self.outputs["torque"]),
+                                                                outputs, self._wrench)
+        booleans = np.ctypeslib.as_array(self._bool_values) if bools else np.zeros(0, dtype=np.int32)
+        self._gather = None
         if diagnostic_outputs[len(diagnostic_outputs) - len(bools):] == bools:
             diagnostics = outputs[6:]
-            if bools:
-                self._output_maps.append(_as_0_or_1(booleans, outputs[n_real:]))
+            self._booleans, self._boolean_target = booleans, outputs[n_real:]
         else:
             position = {n: i for i, n in enumerate(diagnostic_outputs)}
             diagnostics = np.zeros(len(diagnostic_outputs))
-            self._output_maps.append(_diagnostics_gather(
-                diagnostics, [position[n] for n in reals[6:]], outputs[6:n_real], [position[n] for n in bools],
-                booleans))
-        self._result = StepResult(Wrench(wrench[0:3], wrench[3:6]), diagnostics)
+            self._gather = _diagnostics_gather(diagnostics, [position[n] for n in reals[6:]], outputs[6:n_real],
+                                               [position[n] for n in bools], booleans)
+            self._booleans, self._boolean_target = booleans[:0], outputs[:0]
+        self._result = StepResult(Wrench(self._wrench[0:3], self._wrench[3:6]), diagnostics)
 
     def _instantiate_fmi2(self, common):
         from ctypes import byref
@@ -588,13 +589,16 @@ class FmuSlave(ContactSlave):
             self.initialised = False  # a failed instance may only be freed
             raise SimulationError(f"FMU {self.name} of wheel {self.wheel.wheel_id!r}: {self._failed_call(exc)} "
                                   f"failed at t={t_s:.6g} s: {self.failure_reason or exc}") from None
-        if not all_finite(self._real_outputs):  # Booleans are always finite
+        rotation = state.rotation
+        for source, target in self._rotated_outputs:
+            rotation.dot(source, target)  # as rotation @ source, bit for bit (the same BLAS call), faster
+        if not finish_outputs(self._real_outputs, self._wrench, self._wrench_plan, self._booleans,
+                              self._boolean_target):
             bad = next(n for n, v in zip(self.output_names, self._real_outputs.tolist()) if not math.isfinite(v))
             raise SimulationError(f"FMU {self.name} of wheel {self.wheel.wheel_id!r}: output {bad!r} is not finite "
                                   f"after {self._call_names[1]} at t={t_s:.6g} s")
-        rotation = state.rotation
-        for map_output in self._output_maps:
-            map_output(rotation)
+        if self._gather is not None:
+            self._gather()
         return self._result
 
     def _failed_call(self, exc) -> str:
@@ -726,63 +730,53 @@ def write_inputs(buffer, plan, position, rotation, velocity, angular_velocity, p
             buffer[j] = plane[i]
 
 
-def _wrench_maps(mappings, outputs, wrench):
-    """Per output quantity, its FMU values (``outputs``, in the mapping's frame and sign) to its slice of
-    ``wrench`` (world frame, on the wheel); cut values rotated first, then negated in one pass."""
-    maps, negated = [], []
+# how each wrench element is made from the FMU's outputs (finish_outputs), after the wheel-frame rotations
+_ROTATED, _ROTATED_NEGATED, _COPIED, _COPIED_NEGATED = range(4)
+
+
+def _wrench_plan(mappings, outputs, wrench):
+    """The (FMU output slice, wrench slice) pairs rotated to the world frame, and per wrench element its
+    _ROTATED.. code (its mapping's frame and sign: ``cut`` values are negated after the rotation)."""
+    rotated, plan = [], []
     for k, mapping in enumerate(mappings):
-        source, target = outputs[3 * k:3 * k + 3], wrench[3 * k:3 * k + 3]
         cut = mapping.option == "cut"
         if mapping.frame == "wheel":
-            maps.append(_rotation_to_world(source, target))
-            negated += [3 * k, 3 * k + 3] if cut else []
+            rotated.append((outputs[3 * k:3 * k + 3], wrench[3 * k:3 * k + 3]))
+            plan += [_ROTATED_NEGATED if cut else _ROTATED] * 3
         else:
-            maps.append((_negated if cut else _copied)(source, target))
-    if negated:
-        rotated = wrench[min(negated):max(negated)]
-        maps.append(_negated(rotated, rotated))
-    return maps
-
-
-def _rotation_to_world(source, target):
-    def map_output(rotation):
-        rotation.dot(source, target)  # as rotation @ source, bit for bit (the same BLAS call), and faster
-    return map_output
-
-
-def _negated(source, target):
-    def map_output(rotation):
-        np.negative(source, out=target)
-    return map_output
-
-
-def _copied(source, target):
-    def map_output(rotation):
-        target[:] = source
-    return map_output
-
-
-def _as_0_or_1(booleans, target):
-    def map_output(rotation):
-        booleans_as_0_or_1(booleans, target)
-    return map_output
+            plan += [_COPIED_NEGATED if cut else _COPIED] * 3
+    return tuple(rotated), np.array(plan, dtype=np.int64)
 
 
 @njit
-def booleans_as_0_or_1(booleans, target):
-    """FMI Booleans (any non-zero is true) as 0.0/1.0 (compiled: a numpy ufunc with a cast costs 8 times more)."""
+def finish_outputs(reals, wrench, plan, booleans, boolean_target) -> bool:
+    """The wrench's world-frame elements copied, its cut ones negated (by ``plan``), the Booleans written as
+    0.0/1.0 (any non-zero is true); False if a real FMU output is not finite. One compiled call: numpy's
+    negative and a casting comparison cost about 1 and 4 us each."""
+    for j in range(6):
+        code = plan[j]
+        if code == _ROTATED_NEGATED:
+            wrench[j] = -wrench[j]
+        elif code == _COPIED:
+            wrench[j] = reals[j]
+        elif code == _COPIED_NEGATED:
+            wrench[j] = -reals[j]
     for i in range(booleans.size):
-        target[i] = 1.0 if booleans[i] != 0 else 0.0
+        boolean_target[i] = 1.0 if booleans[i] != 0 else 0.0
+    for value in reals:
+        if not math.isfinite(value):
+            return False
+    return True
 
 
 def _diagnostics_gather(diagnostics, real_positions, reals, boolean_positions, booleans):
     """Real and Boolean (as 0/1) FMU outputs into ``diagnostics`` at their declared positions."""
     real_positions, boolean_positions = np.array(real_positions, dtype=int), np.array(boolean_positions, dtype=int)
 
-    def map_output(rotation):
+    def gather():
         diagnostics[real_positions] = reals
         diagnostics[boolean_positions] = booleans != 0
-    return map_output
+    return gather
 
 
 # -- `cosim info FILE.fmu` ---------------------------------------------------------------------------
