@@ -119,13 +119,14 @@ class FixedStepOrchestrator:
         self.last_results: list[StepResult] = []
         self.steps_done = 0
         self.finished = False  # the final state t_N observed
+        self.committed_step = 0  # the last step n whose terrain changes were committed
 
     def time(self, n: int) -> float:
         return self.t0_s + n * self.step_s
 
     def time_of_last_step(self) -> float:
-        """The time of the state last stepped (t_N after a finished run): what the terrain was last made for."""
-        return self.time(self.n_steps if self.finished else max(self.steps_done - 1, 0))
+        """The time of the last step whose terrain changes were committed (t_N after a finished run)."""
+        return self.time(self.n_steps if self.finished else self.committed_step)
 
     def run(self) -> None:
         error = None
@@ -179,6 +180,7 @@ class FixedStepOrchestrator:
         h = self.step_s
         results = [step(t, h, state) for step, state in zip(self._steps, states)]
         self.terrain.commit()
+        self.committed_step = n
         self.master.apply_wrenches([r.wrench for r in results])
         if n == self._schedule.next_due:
             self._observe(n, states, results)

@@ -8,6 +8,7 @@ per-node soil layer (e.g. ``scm_plastic_sinkage_m``).
 from __future__ import annotations
 
 import math
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,7 +20,13 @@ _TRACK_EVERY_STEPS = 50  # the wheel tracks for the plot: no need to look every 
 
 
 class TerrainSnapshots:
-    """Observer: saves the shared terrain at the start, periodically, and at the end."""
+    """Observer: saves the shared terrain at the start, periodically, and at the end.
+
+    A periodic snapshot copies the layers in the loop (a memory copy) and compresses and writes them on a
+    background thread while the run goes on (zlib releases the GIL): compressing in the loop made steps of
+    8-16 ms every snapshot on the SCM rover (benchmarks/bench_overhead.py, jitter). One write at a time; a
+    failed write (full disk) stops the run at the snapshot's next step, naming the file and its time.
+    """
 
     def __init__(self, terrain, out_dir, n_steps: int, every_n_steps: int = 0, t0_s: float = 0.0):
         self.terrain, self.out = terrain, Path(out_dir)
@@ -31,34 +38,70 @@ class TerrainSnapshots:
         self.last_time_s = t0_s
         self._tracks: dict[str, _TrackSums] = {}
         self.files: list[str] = []
+        self._writer: ThreadPoolExecutor | None = None
+        self._pending: Future | None = None
         self.save("terrain_start.npz", t0_s)  # before the first step changes anything
 
-    def save(self, name: str, time_s: float) -> None:
+    def _arrays(self, copy: bool) -> dict:
         tr = self.terrain
         layers = {f"{k}": v for k, v in tr.layers.items() if k != "height"}
-        path = self.out / name
+        arrays = dict(heights_m=tr.heights, initial_heights_m=tr.initial_heights, **layers)
+        if copy:
+            arrays = {k: v.copy() for k, v in arrays.items()}
+        return dict(arrays, x_min_m=tr.x_min_m, y_min_m=tr.y_min_m, spacing_m=tr.spacing_m)
+
+    def save(self, name: str, time_s: float) -> None:
+        """Write a snapshot now (start and end)."""
+        self._write(self.out / name, time_s, self._arrays(copy=False))
+
+    def _write(self, path: Path, time_s: float, arrays: dict) -> None:
         try:
-            np.savez_compressed(path, heights_m=tr.heights, initial_heights_m=tr.initial_heights, x_min_m=tr.x_min_m,
-                                y_min_m=tr.y_min_m, spacing_m=tr.spacing_m, time_s=time_s, **layers)
+            np.savez_compressed(path, time_s=time_s, **arrays)
         except OSError as exc:  # a full disk: one line naming the file and the time, earlier files stay
             raise OutputError(path, time_s, exc) from None
         self.files.append(path.name)
 
+    def _save_in_background(self, name: str, time_s: float) -> None:
+        self._wait_for_pending()
+        if self._writer is None:
+            self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="terrain-snapshots")
+        self._pending = self._writer.submit(self._write, self.out / name, time_s, self._arrays(copy=True))
+
+    def _wait_for_pending(self) -> None:
+        """Let the last background write finish; its failure (OutputError) is raised here."""
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            pending.result()
+
     def on_step(self, n, t_s, states, results, master):
         self.last_time_s = t_s
+        if self._pending is not None and self._pending.done():
+            self._wait_for_pending()
         if n % _TRACK_EVERY_STEPS == 0 or n == self.n_steps:  # the wheel tracks for the plot
             for state in states:
                 self._tracks.setdefault(state.wheel_id, _TrackSums()).add(state.position_m[0], state.position_m[1])
         if self.every and n and n % self.every == 0 and n != self.n_steps:  # the end has its own file
-            self.save(f"terrain_t{t_s:09.3f}s.npz", t_s)
+            self._save_in_background(f"terrain_t{t_s:09.3f}s.npz", t_s)
 
     def tracks(self) -> dict[str, "Track"]:
         return {wheel_id: sums.track() for wheel_id, sums in self._tracks.items()}
 
     def close(self, error):
+        """The end snapshot, after the background write has finished (also when that write failed: the end
+        is still saved, then its failure raised)."""
         if self.time_now is not None:
             self.last_time_s = self.time_now()
+        failure = None
+        try:
+            self._wait_for_pending()
+        except OutputError as exc:
+            failure = exc
+        if self._writer is not None:
+            self._writer.shutdown(wait=True)
+            self._writer = None
         self.save("terrain_end.npz", self.last_time_s)
+        if failure is not None:
+            raise failure
 
     def plot(self) -> list[str]:
         """terrain_final.png (its name, or none and a ``.error.txt`` note: a plot never hides the run's result)."""

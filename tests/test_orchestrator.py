@@ -270,7 +270,7 @@ def test_the_time_of_the_last_step_is_that_of_the_last_completed_step_or_t_n():
                                     0.01, 10, t0_s=0.5)
     with pytest.raises(RuntimeError):
         failing.run()
-    assert failing.steps_done == 7 and failing.time_of_last_step() == 0.5 + 6 * 0.01
+    assert failing.steps_done == 7 and failing.time_of_last_step() == 0.5 + 6 * 0.01  # step 7 failed before its commit
     finished = FixedStepOrchestrator(KinematicMaster({"w": (1.0, 0.0, 0.2)}), [SlaveProxy("w", RecordingSlave([]))],
                                      _rough_terrain(), 0.01, 10, t0_s=0.5)
     finished.run()

@@ -238,7 +238,9 @@ def test_a_full_disk_while_saving_a_terrain_snapshot_is_one_line_exit_3(tmp_path
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "failed" and snapshot in summary["error"]
     assert (out / "terrain_end.npz").is_file() and (out / "terrain_start.npz").is_file()
-    assert pd.read_csv(out / "timeseries.csv")["time_s"].iloc[-1] == pytest.approx(0.05)
+    # the snapshot is written in the background: the run stops at the snapshots' next step, 0.05 s later
+    assert pd.read_csv(out / "timeseries.csv")["time_s"].iloc[-1] == pytest.approx(0.1)
+    assert np.load(out / "terrain_end.npz")["time_s"] == pytest.approx(0.1)
 
 
 def test_observers_warnings_go_into_the_summary(tmp_path):
@@ -255,3 +257,42 @@ def test_observers_warnings_go_into_the_summary(tmp_path):
     _, summary = run(data, tmp_path / "out", observers=[Warner()])
     assert Warner.warnings[0] in summary["warnings"]
     assert Warner.warnings[0] in json.loads((tmp_path / "out" / "summary.json").read_text())["warnings"]
+
+
+def test_a_snapshot_written_in_the_background_holds_the_terrain_of_its_own_step(tmp_path):
+    """The SCM wheel goes on digging while a snapshot is compressed: the file must hold the terrain as it was at
+    the snapshot's step (copied in the loop), not as it is when the thread gets to it."""
+    class CopyAtSnapshots:
+        every_n_steps = 50  # called at the snapshots' steps, after them
+
+        def __init__(self):
+            self.heights = {}
+
+        def on_step(self, n, t_s, states, results, master):
+            self.heights[n] = parts_terrain[0].heights.copy()
+
+        def close(self, error):
+            pass
+
+    import cosim_app.scenario as scenario_module
+    parts_terrain = []
+    real_build = scenario_module.build_terrain
+
+    def build_and_keep(spec):
+        parts_terrain.append(real_build(spec))
+        return parts_terrain[0]
+
+    data = flat_rover({"type": "scm"}, end_time_s=0.2)
+    data["simulation"]["communication_step_s"] = 0.001
+    data["output"] = {"terrain_snapshot_every_s": 0.05}
+    watcher = CopyAtSnapshots()
+    scenario_module.build_terrain = build_and_keep
+    try:
+        run(data, tmp_path / "out", observers=[watcher])
+    finally:
+        scenario_module.build_terrain = real_build
+    files = sorted((tmp_path / "out").glob("terrain_t*.npz"))
+    assert [f.name for f in files] == [f"terrain_t{t:09.3f}s.npz" for t in (0.05, 0.1, 0.15)]
+    for step, path in zip((50, 100, 150), files):
+        np.testing.assert_array_equal(np.load(path)["heights_m"], watcher.heights[step])
+    assert not np.array_equal(watcher.heights[50], watcher.heights[150])  # the terrain did change in between
