@@ -10,9 +10,10 @@ rolling and sinking along a flat terrain, in one process, interleaved blocks of 
     object (no fmpy Python layer; the floor of a Python adapter, which the adapter's exchange is);
   * adapter: FmuSlave.do_step on the StepInput the proxy builds (state and plane -> inputs, exchange, outputs
     -> wrench and diagnostics, checks), and the same through its SlaveProxy (+ contact plane, result checks);
-printed as ratios to fmpy public (the target) and to fmpy fmi2*/fmi3*; and, for the paper rover over
---sim-time s (0: skipped), cpu/sim with the FMU slaves against the native slaves.
-``--tree DIR`` times another checkout's adapter (e.g. the code before issue 11) with this same harness.
+printed as ratios to both fmpy ways (the target: adapter <= 2 x fmpy fmi2*/fmi3*, the issue's bare); and, for
+the paper rover over --sim-time s (0: skipped), cpu/sim with the FMU slaves against the native slaves.
+``--tree DIR`` times another checkout's adapter (contract v2 and cosim_app/, e.g. the code before issue 11,
+exported with ``git archive REV``) with this same harness.
 Usage: python benchmarks/bench_fmu.py [--repeats 15] [--block 2000] [--sim-time 10] [--tree DIR]
 """
 from __future__ import annotations
@@ -31,12 +32,6 @@ import numpy as np
 import yaml
 
 HERE = Path(__file__).resolve().parents[1]
-
-
-def _tree_root(argv) -> Path:
-    """The checkout whose code is timed: --tree DIR, else this one (before anything of it is imported)."""
-    args = list(sys.argv[1:] if argv is None else argv)
-    return Path(args[args.index("--tree") + 1]).resolve() if "--tree" in args else HERE
 
 
 STEP_S = 1e-3
@@ -223,8 +218,10 @@ def report(label, costs):
     for name, us in costs.items():
         print(f"  {name:18s} {us:7.1f} us   x{us / public:5.2f} of fmpy public   x{us / wrappers:5.2f} of fmpy "
               f"fmi2*/fmi3*")
-    print(f"  adapter's own work beyond the C calls {costs['adapter'] - costs['C calls']:.1f} us, the proxy's "
-          f"(plane, checks) {costs['adapter + proxy'] - costs['adapter']:.1f} us; target: adapter <= 2 x fmpy public")
+    verdict = "met" if costs["adapter"] <= 2.0 * wrappers else "NOT met"
+    print(f"  target adapter <= 2 x the bare fmpy fmi2*/fmi3* calls (issue 11): {verdict}; the adapter's own work "
+          f"beyond the C calls {costs['adapter'] - costs['C calls']:.1f} us, the proxy's (plane, checks) "
+          f"{costs['adapter + proxy'] - costs['adapter']:.1f} us")
 
 
 def rover_cpu_per_sim(data, native_type, repeats, sim_time_s, out, root):
@@ -253,8 +250,8 @@ def main(argv=None) -> int:
     parser.add_argument("--rover-repeats", type=int, default=3)
     parser.add_argument("--tree", type=Path, help="time this checkout's code (default: this one)")
     args = parser.parse_args(argv)
-    root = _tree_root(argv)
-    sys.path.insert(0, str(root))
+    root = (args.tree or HERE).resolve()
+    sys.path.insert(0, str(root))  # before any of its modules is imported
     from cosim_app.config import parse_scenario
     from cosim_app.fmu_build import build_all
 

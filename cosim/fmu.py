@@ -27,6 +27,13 @@ own solver; export it as co-simulation). Units declared in the modelDescription 
 the contract's; each FMU variable fills one contract slot; array variables are refused. Errors name the
 FMU, the call or variable, the simulation time and the FMU's own last error message; the FMU's log goes
 to the ``cosim.fmu`` logger (the run's ``run.log``) at the level of its status, under its wheel.
+
+Step cost (issue 11): everything is laid out at set-up; a step writes the inputs in place into a ctypes
+buffer (one compiled copy, plus ``vector.dot(rotation)`` for wheel-frame vectors), calls the FMU's C
+functions directly (fmpy's status check, no per-call conversion), rotates the outputs by
+``rotation.dot`` and finishes them in one compiled call into the one StepResult the slave returns every
+step (valid until its next do_step). Rotations use the same BLAS calls as ``@``, so results are bit for
+bit those of the plain formulas. ``benchmarks/bench_fmu.py`` times it against fmpy's own calls.
 """
 from __future__ import annotations
 
