@@ -1,4 +1,4 @@
-"""The per-step exchange overhead of the co-simulation loop against Exudyn alone, and its jitter (issue 11, items 1, 4).
+"""The per-step exchange overhead of the co-simulation loop against Exudyn alone, its floor and its jitter (issue 11).
 
 One run on the paper rover (examples/paper_rover.yaml: planar, 1 ms communication steps). Every figure is
 cpu/sim (time.process_time seconds per simulated second, stepping only) and its ratio to (a):
@@ -11,18 +11,41 @@ cpu/sim (time.process_time seconds per simulated second, stepping only) and its 
       cache loading, excluded);
   (f) the contact kernels alone, on the wheel states an observer recorded in a short run of (c) and (e):
       every recorded step replayed through a fresh SlaveProxy per wheel (plane or window cut, slave, checks,
-      staging; the terrain committed between steps, not timed) and through the bare compiled kernel
-      (bekker_wheel_step / scm_body_step on the proxy's plane / window, cut outside the timer), summed
-      over the wheels; timed with perf_counter around each call.
+      staging; the terrain committed between steps, not timed) and through the bare compiled kernel the slave
+      calls (bekker_wheel_step_into into BekkerSlave's preallocated out; scm_body_step_into into the arrays
+      ScmSlave._result_for gives it) on the plane / window cut as the proxy cuts it (the cut timed on its own),
+      summed over the wheels; timed with perf_counter around each call. "proxy step / bare kernel" per wheel
+      thus compares the proxy's whole step with the very call inside it.
 Cases (a)-(e) are interleaved per repeat and medians over ``--repeats`` are printed; a warm-up run of each
-comes first (numba compilation / cache load), and (f) replays its first steps once untimed (the bare kernels'
-first call loads them).
-Per-step components of (b)-(e), from a separate instrumented run: perf_counter timers wrapped around
-master.wheel_states (state read), every proxy.do_step (slaves), the orchestrator's on-terrain check,
-terrain.commit, master.apply_wrenches (loads) and every observer's on_step (observers); "rest" is the
-instrumented run's cpu per step minus their sum (Exudyn's integration, the pre-step callback, the
-orchestrator's own code). The timers add their own cost (about 0.1-0.2 us per wrapped call), so the
+comes first (numba compilation / cache load), and (f) replays its first steps once untimed.
+Per-step components of (b)-(e), from a separate instrumented run, all on perf_counter over the same steps
+1..N-1 (step 0, with the numba cache load, left out): timers wrapped around master.wheel_states (state read),
+master._update_controls (drive update: the servo gains, in the pre-step callback), every proxy.do_step
+(slaves), the orchestrator's on-terrain check, terrain.commit, master.apply_wrenches (loads) and every
+observer's on_step (observers); the total is the perf_counter difference read by an untimed observer, last in
+the list, at the end of step 0 and of step N-1, and "rest" the total minus the components: Exudyn's
+integration, the rest of the pre-step callback and the orchestrator's own code (with the young-generation
+collection every GC_EVERY_STEPS). The timers add their own cost (about 0.1-0.2 us per wrapped call), so the
 instrumented total is above the un-instrumented one.
+What the floor is made of (issue 11, item 2: why a target cannot go lower), in the same process after the
+runs, with no other run or thread going: on the floor model (held paper rover, ``none`` contacts)
+SolveDynamic without a pre-step function and with one returning True (interleaved, the minimum of
+max(--repeats, 3) solves each; per solver step: Exudyn alone, and the callback as with minus without), and by
+timeit (the minimum of PRIMITIVE_REPEATS repeats of PRIMITIVE_CALLS calls, with the arguments the loop passes)
+one GetODE2Coordinates / GetODE2Coordinates_t (current, no copy, as the master reads them), one
+SetLoadParameter, one SetObjectParameter (a servo gain), the numba dispatch of an empty compiled function
+taking the arguments of planar_states, contact_plane_into, bekker_wheel_step_into and finite_sum,
+time.process_time(), master.observe() and one CsvRecorder row (observe and the row text, written). A short
+counting run (--record-time) of (b), (c) and (e) gives per step the loads the master sets (wrench arrays whose
+bytes changed), the servo gain changes and the observer calls. From these, per component, what a macro step
+cannot do without (irreducible_us): rest = Exudyn alone + the callback; state read = both coordinate reads +
+one dispatch; drive update = one velocity read + a SetObjectParameter per gain change; slaves = per wheel one
+compiled check (and for Bekker the plane cut's dispatch) + the bare kernels of (f); loads = the loads set x
+SetLoadParameter; observers = (a CSV row + a clock read) / record_every_steps. The floor's sum is the "floor
+lower bound", printed as a ratio to Exudyn alone next to the measured floor ratio. Each target of the issue
+(floor <= 2.0, Bekker-Bekker <= 3.0, SCM-SCM <= 12 as ratios to (a); per SCM wheel proxy <= 1.2 x kernel) is
+printed with this run's figure and "met", or "not met: held by" the component furthest above its irreducible
+share (its figure), or, when the irreducible parts alone exceed the target, their largest one (target_verdict).
 Jitter (issue 11, item 4), skipped with ``--jitter-time 0``: (c) and (d) over ``--jitter-time`` simulated seconds
 (the scenario's end time changed, nothing else: a run that stops early, e.g. the rover leaving the terrain, is
 measured over the steps it did and the reason printed). An observer called every step, last in the list,
@@ -52,8 +75,10 @@ import statistics
 import sys
 import tempfile
 import time
+import timeit
 from pathlib import Path
 
+import numba
 import numpy as np
 import yaml
 
@@ -64,20 +89,23 @@ sys.path.insert(0, str(ROOT))
 
 import cosim.orchestrator as orchestrator_module  # noqa: E402
 import cosim_app.scenario as scenario_module  # noqa: E402
-from contact_slaves.bekker import BekkerSlave, bekker_wheel_step  # noqa: E402
+from contact_slaves.bekker import (BEKKER_DIAGNOSTICS, PACKED_PARAMETERS, BekkerSlave,  # noqa: E402
+                                   bekker_wheel_step_into)
 from contact_slaves.scm import (BODY_WHEEL, HEIGHT_LAYER, INITIAL_HEIGHT_LAYER, LAYER_PLASTIC,  # noqa: E402
-                                LAYER_SHEAR_X, LAYER_SHEAR_Y, ScmSlave, scm_body_step)
-from cosim.contract import WheelState  # noqa: E402
+                                LAYER_SHEAR_X, LAYER_SHEAR_Y, ScmSlave, scm_body_step_into)
+from cosim.contract import PLANE_SIZE, WRENCH_SIZE, WheelState  # noqa: E402
 from cosim.errors import SimulationError  # noqa: E402
+from cosim.recorder import CsvRecorder  # noqa: E402
 from cosim.slave import SlaveProxy  # noqa: E402
 from cosim_app.config import parse_scenario  # noqa: E402
 from cosim_app.registry import make_slave  # noqa: E402
 from cosim_app.scenario import assemble_scenario, build_master, build_terrain, run_parts, run_scenario  # noqa: E402
+from master.base import CURRENT  # noqa: E402
 
 EXAMPLES = ROOT / "examples"
 CASES = ("(b) MBS floor", "(c) bekker-bekker", "(d) scm-bekker", "(e) scm-scm")
 WARM_UP_STEPS = 10  # replayed untimed before (f)'s timed replays
-COMPONENTS = ("state read", "slaves", "on-terrain check", "terrain commit", "loads", "observers")
+COMPONENTS = ("state read", "drive update", "slaves", "on-terrain check", "terrain commit", "loads", "observers")
 
 
 # -- the scenarios -----------------------------------------------------------------------------------------
@@ -172,29 +200,57 @@ def orchestrator_patched(wrap_observer, prepare=lambda orchestrator: None):
         scenario_module.FixedStepOrchestrator = plain
 
 
+class _Span:
+    """Observer, last in the list and not timed: perf_counter and a copy of the component sums when step 0 and
+    the last macro step N-1 are done, so that the components and the total cover the same steps 1..N-1 on the
+    same clock (step 0, with the numba cache load, is left out of both)."""
+
+    def __init__(self, n_steps: int, seconds: dict, clock=time.perf_counter):
+        if n_steps < 2:
+            raise ValueError(f"instrumented run: {n_steps} steps; the span from step 0 to the last needs 2 or more")
+        self.every_n_steps = self.last_macro_step = n_steps - 1  # called at 0, N-1 and the final N
+        self.seconds, self.clock = seconds, clock
+        self.marks = {}
+
+    def on_step(self, n, t_s, states, results, master):
+        if n == 0 or n == self.last_macro_step:
+            self.marks[n] = (self.clock(), dict(self.seconds))
+
+    def close(self, error):
+        pass
+
+
+def span_per_step_us(start: tuple, end: tuple, steps: int) -> dict:
+    """Per step microseconds of each component between two (perf_counter s, component sums s) marks, the
+    total between them and the rest (total minus the components)."""
+    (wall0_s, sums0), (wall1_s, sums1) = start, end
+    per_step = {k: (sums1[k] - sums0[k]) / steps * 1e6 for k in sums1}
+    total = (wall1_s - wall0_s) / steps * 1e6
+    per_step["rest"] = total - sum(per_step.values())
+    per_step["total"] = total
+    return per_step
+
+
 def instrumented_run(data: dict, out: Path) -> dict:
-    """Per-step microseconds of each component, the instrumented cpu per step and the rest."""
+    """Per-step microseconds of each component over steps 1..N-1, their total and the rest (perf_counter)."""
     timers = _Timers()
     out.mkdir(parents=True, exist_ok=True)
     parts = assemble_scenario(parsed(data))
     master, terrain = parts.master, parts.terrain
     master.wheel_states = timers.wrap("state read", master.wheel_states)
+    master._update_controls = timers.wrap("drive update", master._update_controls)  # read by advance() once
     master.apply_wrenches = timers.wrap("loads", master.apply_wrenches)
     terrain.commit = timers.wrap("terrain commit", terrain.commit)
     for proxy in parts.slaves:
         proxy.do_step = timers.wrap("slaves", proxy.do_step)  # bound by the orchestrator when run() starts
+    span = _Span(parts.simulation.n_steps, timers.seconds)
 
     def time_on_terrain_check(orchestrator):
         orchestrator._check_on_terrain = timers.wrap("on-terrain check", orchestrator._check_on_terrain)
 
-    with orchestrator_patched(lambda o: _TimedObserver(o, timers), time_on_terrain_check):
-        summary = run_parts(parts, out, progress=False)
-    steps = summary["steps"]
-    per_step = {k: v / steps * 1e6 for k, v in timers.seconds.items()}
-    total = summary["cpu_per_sim"] * data["simulation"]["communication_step_s"] * 1e6
-    per_step["rest"] = total - sum(per_step.values())
-    per_step["total"] = total
-    return per_step
+    with orchestrator_patched(lambda o: o if o is span else _TimedObserver(o, timers), time_on_terrain_check):
+        run_parts(parts, out, progress=False, extra_observers=(span,))
+    return span_per_step_us(span.marks[0], span.marks[span.last_macro_step], span.last_macro_step)
 
 
 # -- (f) the kernels alone on recorded states -----------------------------------------------------------
@@ -217,31 +273,40 @@ def recorded_run(data: dict, out: Path):
     return recorder.steps
 
 
-def bare_kernel(proxy: SlaveProxy, state: WheelState, step_s: float) -> float:
-    """Seconds of the slave's compiled kernel alone on the proxy's plane or window (cut outside the timer)."""
+def bare_kernel(proxy: SlaveProxy, state: WheelState, step_s: float) -> tuple[float, float]:
+    """Seconds of cutting the slave's plane or window as the proxy does, and of the slave's compiled kernel
+    alone on it: the in-place call the slave makes, into the arrays it passes (BekkerSlave's out, ScmSlave's
+    _result_for arrays; its next step overwrites them). Anything else outside the timers."""
     slave = proxy.slave
     if isinstance(slave, BekkerSlave):
-        plane = proxy._plane(state).values
+        step = proxy._input
         t0 = time.perf_counter()
-        bekker_wheel_step(state.position_m, state.rotation, state.velocity_m_per_s,
-                          state.angular_velocity_rad_per_s, plane, slave.packed)
-        return time.perf_counter() - t0
+        proxy._serve_plane(step, state)  # into the proxy's own plane, as its step does
+        t1 = time.perf_counter()
+        bekker_wheel_step_into(state.position_m, state.rotation, state.velocity_m_per_s,
+                               state.angular_velocity_rad_per_s, step.plane.values, slave.packed, slave._out)
+        return t1 - t0, time.perf_counter() - t1
     if isinstance(slave, ScmSlave):
-        window = proxy._window(state)
-        layers = window.layers
         t0 = time.perf_counter()
-        scm_body_step(BODY_WHEEL, state.position_m, state.rotation, state.velocity_m_per_s,
-                      state.angular_velocity_rad_per_s, layers[HEIGHT_LAYER], layers[INITIAL_HEIGHT_LAYER],
-                      layers[LAYER_PLASTIC], layers[LAYER_SHEAR_X], layers[LAYER_SHEAR_Y], window.i0, window.j0,
-                      window.x_min_m, window.y_min_m, window.spacing_m, slave.geometry, slave.soil_values,
-                      slave.model_values, step_s)
-        return time.perf_counter() - t0
+        window = proxy._window(state)
+        cut_s = time.perf_counter() - t0
+        layers = window.layers
+        heights = layers[HEIGHT_LAYER]
+        _, out, deltas = slave._result_for(heights.shape)
+        t1 = time.perf_counter()
+        scm_body_step_into(BODY_WHEEL, state.position_m, state.rotation, state.velocity_m_per_s,
+                           state.angular_velocity_rad_per_s, heights, layers[INITIAL_HEIGHT_LAYER],
+                           layers[LAYER_PLASTIC], layers[LAYER_SHEAR_X], layers[LAYER_SHEAR_Y], window.i0, window.j0,
+                           window.x_min_m, window.y_min_m, window.spacing_m, slave.geometry, slave.soil_values,
+                           slave.model_values, step_s, out, deltas)
+        return cut_s, time.perf_counter() - t1
     raise TypeError(f"no bare kernel known for {type(slave).__name__}")
 
 
 def replay(data: dict, steps) -> dict:
     """Seconds per simulated second of the proxies and of the bare kernels over the recorded steps, and
-    per wheel the microseconds per step of both (fresh terrain and slaves; committed after every step)."""
+    per wheel the microseconds per step of the proxy, the kernel and the cut (fresh terrain and slaves;
+    committed after every step)."""
     scenario = parsed(data)
     terrain = build_terrain(scenario.terrain)
     master = build_master(scenario, terrain)
@@ -254,10 +319,12 @@ def replay(data: dict, steps) -> dict:
         proxy.start(scenario.simulation.t0_s)
     h = scenario.simulation.communication_step_s
     proxy_s = dict.fromkeys((p.wheel_id for p in proxies), 0.0)
-    kernel_s = dict(proxy_s)
+    kernel_s, cut_s = dict(proxy_s), dict(proxy_s)
     for t_s, states in steps:
         for proxy, state in zip(proxies, states):
-            kernel_s[proxy.wheel_id] += bare_kernel(proxy, state, h)  # on the same terrain as the proxy's step
+            cut, kernel = bare_kernel(proxy, state, h)  # on the same terrain as the proxy's step
+            cut_s[proxy.wheel_id] += cut
+            kernel_s[proxy.wheel_id] += kernel
             t0 = time.perf_counter()
             proxy.do_step(t_s, h, state)
             proxy_s[proxy.wheel_id] += time.perf_counter() - t0
@@ -267,9 +334,211 @@ def replay(data: dict, steps) -> dict:
     simulated = len(steps) * h
     return {"proxy_cpu_per_sim": sum(proxy_s.values()) / simulated,
             "kernel_cpu_per_sim": sum(kernel_s.values()) / simulated,
-            "per_wheel_us": {f"{p.wheel_id} ({p.kind})": (proxy_s[p.wheel_id] / len(steps) * 1e6,
-                                                         kernel_s[p.wheel_id] / len(steps) * 1e6)
+            "per_wheel_us": {f"{p.wheel_id} ({p.kind})": tuple(seconds[p.wheel_id] / len(steps) * 1e6
+                                                              for seconds in (proxy_s, kernel_s, cut_s))
                              for p in proxies}}
+
+
+# -- what the floor is made of ----------------------------------------------------------------------------
+PRIMITIVE_REPEATS = 7  # timeit repeats; the minimum is kept
+PRIMITIVE_CALLS = 2000  # calls per timeit repeat
+NEXT_SHOWN = 2  # parts named after the one holding a target
+
+
+@numba.njit
+def _nothing_of_3(a, b, c):
+    return None
+
+
+@numba.njit
+def _nothing_of_6(a, b, c, d, e, f):
+    return None
+
+
+@numba.njit
+def _nothing_of_7(a, b, c, d, e, f, g):
+    return None
+
+
+@numba.njit
+def _nothing_of_9(a, b, c, d, e, f, g, h, i):
+    return None
+
+
+class _CountedObserver:
+    """An observer whose on_step calls are counted; everything else is the wrapped observer's."""
+
+    def __init__(self, observer, counts: dict):
+        self._observer, self._counts = observer, counts
+
+    def on_step(self, n, t_s, states, results, master):
+        self._counts["observer calls"] += 1
+        self._observer.on_step(n, t_s, states, results, master)
+
+    def __getattr__(self, name):
+        return getattr(self._observer, name)
+
+
+def counting_run(data: dict, out: Path) -> dict:
+    """Per macro step on average: the loads the master sets (force or torque arrays whose bytes differ from the
+    step before: PlanarWheels.apply_wrenches' rule, one SetLoadParameter each), the servo gains it changes (one
+    SetObjectParameter each) and the observer calls; and the scenario's record_every_steps."""
+    counts = {"loads set": 0, "gain changes": 0, "observer calls": 0}
+    parts = assemble_scenario(parsed(data))
+    master = parts.master
+    apply, update = master.apply_wrenches, master._update_controls
+    servos = getattr(master, "_servos", ())
+    previous = {}
+
+    def counted_apply(wrenches):
+        for k, wrench in enumerate(wrenches):
+            for j, values in enumerate((wrench.force_N, wrench.torque_Nm)):
+                now = values.tobytes()
+                counts["loads set"] += previous.get((k, j), now) != now  # the first step is not counted
+                previous[(k, j)] = now
+        apply(wrenches)
+
+    def counted_update(t_s):
+        before = [drive.gain for drive in servos]
+        update(t_s)
+        counts["gain changes"] += sum(drive.gain != gain for drive, gain in zip(servos, before))
+
+    master.apply_wrenches, master._update_controls = counted_apply, counted_update
+    out.mkdir(parents=True, exist_ok=True)
+    with orchestrator_patched(lambda o: _CountedObserver(o, counts)):
+        steps = run_parts(parts, out, progress=False)["steps"]
+    return {**{k: v / steps for k, v in counts.items()}, "record_every_steps": parts.simulation.record_every_steps,
+            "wheels": len(master.wheel_ids)}
+
+
+def per_call_us(statement: str, names: dict) -> float:
+    """Microseconds per execution of ``statement`` (timeit, the minimum of PRIMITIVE_REPEATS repeats)."""
+    timer = timeit.Timer(statement, globals=names)
+    return min(timer.repeat(PRIMITIVE_REPEATS, PRIMITIVE_CALLS)) / PRIMITIVE_CALLS * 1e6
+
+
+def exudyn_callback_us(master, sim, repeats: int) -> dict:
+    """Per solver step: SolveDynamic of the master's model without a pre-step function, and what a Python
+    pre-step function returning True adds (with minus without; interleaved, the minimum of each)."""
+    settings = master._settings(sim.t0_s, sim.communication_step_s, sim.n_steps)
+    steps = sim.n_steps * master.solver_params.substeps
+    mbs = master.mbs
+
+    def solve_s(pre_step) -> float:
+        mbs.SetPreStepUserFunction(pre_step)
+        t0 = time.perf_counter()
+        ok = mbs.SolveDynamic(settings, solverType=exu.DynamicSolverType.GeneralizedAlpha, showHints=False,
+                              showCausingItems=False)
+        elapsed = time.perf_counter() - t0
+        mbs.SetPreStepUserFunction(0)
+        if not ok:
+            raise RuntimeError("floor primitives: SolveDynamic failed on the held paper rover")
+        return elapsed
+
+    without, with_callback = [], []
+    for _ in range(max(repeats, 3)):
+        without.append(solve_s(0))
+        with_callback.append(solve_s(lambda mbs, t: True))
+    return {"exudyn alone": min(without) / steps * 1e6,
+            "pre-step callback": (min(with_callback) - min(without)) / steps * 1e6}
+
+
+def call_primitives_us(parts, out: Path) -> dict:
+    """One call each of what a floor step is made of, with the arguments the loop passes (microseconds)."""
+    master, terrain, proxies, sim = parts.master, parts.terrain, parts.slaves, parts.simulation
+    for proxy, spec in zip(proxies, master.wheel_specs()):
+        proxy.setup(spec, terrain)
+        proxy.start(sim.t0_s)
+    states = master.wheel_states(sim.t0_s)
+    results = [proxy.do_step(sim.t0_s, sim.communication_step_s, s) for proxy, s in zip(proxies, states)]
+    state, spec, data = states[0], master.wheel_specs()[0], master._data
+    q, q_t = data.GetODE2Coordinates(CURRENT, False), data.GetODE2Coordinates_t(CURRENT, False)
+    plane, packed = np.zeros(PLANE_SIZE), np.zeros(len(PACKED_PARAMETERS))
+    bekker_out = np.zeros(WRENCH_SIZE + BEKKER_DIAGNOSTICS)
+    drive = master._servos[0]
+    names = {"data": data, "CURRENT": CURRENT, "mbs": master.mbs, "load": master.force_loads[0],
+             "vector": [0.0, 0.0, 0.0], "connector": drive.connector, "gain": drive.gain,
+             "process_time": time.process_time, "master": master, "states": states, "results": results,
+             "planar": _nothing_of_6, "plane_into": _nothing_of_9, "bekker_into": _nothing_of_7,
+             "finite": _nothing_of_3, "q": q, "q_t": q_t, "q_ref": master._q_ref, "rows": master._state_rows,
+             "indices": master._wheel_indices, "y_plane": master.y_plane, "s": state, "spec": spec, "tr": terrain,
+             "plane": plane, "packed": packed, "bekker_out": bekker_out, "result": results[0]}
+    statements = {
+        "GetODE2Coordinates": "data.GetODE2Coordinates(CURRENT, False)",
+        "GetODE2Coordinates_t": "data.GetODE2Coordinates_t(CURRENT, False)",
+        "SetLoadParameter": "mbs.SetLoadParameter(load, 'loadVector', vector)",
+        "SetObjectParameter": "mbs.SetObjectParameter(connector, 'damping', gain)",
+        "dispatch planar_states": "planar(q, q_t, q_ref, indices, y_plane, rows)",
+        "dispatch contact_plane_into": ("plane_into(s.position_m, s.rotation, spec.radius_m, spec.width_m, tr.heights,"
+                                        " tr.x_min_m, tr.y_min_m, tr.spacing_m, plane)"),
+        "dispatch bekker_wheel_step_into": ("bekker_into(s.position_m, s.rotation, s.velocity_m_per_s, "
+                                            "s.angular_velocity_rad_per_s, plane, packed, bekker_out)"),
+        "dispatch finite_sum": "finite(result.wrench.force_N, result.wrench.torque_Nm, result.diagnostics)",
+        "process_time": "process_time()",
+        "master.observe": "master.observe()",
+    }
+    for statement in statements.values():  # compiles the empty functions before any timing
+        eval(statement, names)
+    figures = {name: per_call_us(statement, names) for name, statement in statements.items()}
+    recorder = CsvRecorder(out / "row.csv", master.wheel_ids, {p.wheel_id: p.diagnostic_names for p in proxies},
+                           n_steps=sys.maxsize, every_n_steps=1)
+    try:
+        recorder.on_step(0, sim.t0_s, states, results, master)  # the header
+        figures["CSV row"] = per_call_us("on_step(1, 0.001, states, results, master)",
+                                         {**names, "on_step": recorder.on_step})
+    finally:
+        recorder.close(None)
+    return figures
+
+
+def floor_primitives(floor_data: dict, out: Path, repeats: int) -> dict:
+    """The irreducible primitives of one macro step on the floor model, in microseconds (see the docstring)."""
+    out.mkdir(parents=True, exist_ok=True)
+    parts = assemble_scenario(parsed(floor_data))
+    try:
+        figures = exudyn_callback_us(parts.master, parts.simulation, repeats)
+        figures.update(call_primitives_us(parts, out))
+    finally:
+        for proxy in parts.slaves:
+            proxy.end()
+        parts.master.end()
+    return figures
+
+
+def irreducible_us(primitives: dict, counts: dict, wheels: int, kernels_us: float = 0.0,
+                   plane: bool = False) -> dict:
+    """Per component, the microseconds per macro step it cannot go below, from the primitives: Exudyn alone and
+    the pre-step callback (the instrumented run's "rest"), the state read (two coordinate reads, one compiled
+    call), per wheel the proxy's one compiled check (and plane cut) plus ``kernels_us`` for all wheels, the
+    drive update (one velocity read, a SetObjectParameter per gain change), the loads that changed, and one CSV
+    row and clock read every record_every_steps."""
+    p = primitives
+    per_wheel = p["dispatch finite_sum"] + (p["dispatch contact_plane_into"] if plane else 0.0)
+    return {"rest": p["exudyn alone"] + p["pre-step callback"],
+            "state read": p["GetODE2Coordinates"] + p["GetODE2Coordinates_t"] + p["dispatch planar_states"],
+            "drive update": p["GetODE2Coordinates_t"] + counts["gain changes"] * p["SetObjectParameter"],
+            "slaves": wheels * per_wheel + kernels_us,
+            "loads": counts["loads set"] * p["SetLoadParameter"],
+            "observers": (p["CSV row"] + p["process_time"]) / counts["record_every_steps"]}
+
+
+def target_verdict(measured: float, limit: float, parts_us: dict, irreducible: dict, alone_us: float) -> str:
+    """"met", or which component holds the target: when even the irreducible parts (their sum over
+    ``alone_us``) exceed the limit, the largest of those; else the part of ``parts_us`` furthest above its
+    irreducible share (components missing from ``irreducible`` have none), then the next NEXT_SHOWN above theirs."""
+    if measured <= limit:
+        return "met"
+    bound = sum(irreducible.values()) / alone_us
+    if bound > limit:
+        name = max(irreducible, key=irreducible.get)
+        return (f"not met: held by the irreducible work (lower bound x{bound:.2f}), most of it {name} "
+                f"({irreducible[name]:.1f} us)")
+    above = sorted(parts_us, key=lambda c: parts_us[c] - irreducible.get(c, 0.0), reverse=True)
+    name, after = above[0], [c for c in above[1:1 + NEXT_SHOWN] if parts_us[c] > irreducible.get(c, 0.0)]
+    text = f"not met: held by {name} ({parts_us[name]:.1f} us, irreducible {irreducible.get(name, 0.0):.1f} us)"
+    if after:
+        text += "; then " + ", ".join(f"{c} ({parts_us[c]:.1f} / {irreducible.get(c, 0.0):.1f})" for c in after)
+    return text
 
 
 # -- jitter: the wall time of every macro step -----------------------------------------------------------
@@ -477,8 +746,8 @@ def kernel_runs(args, tmp: Path) -> dict:
     sources = {"(f) bekker-bekker kernels": scenario_data("paper_rover.yaml", record_time),
                "(f) scm-scm kernels": scenario_data("scm_scm.yaml", record_time)}
     recorded = {name: recorded_run(data, tmp / "recorded") for name, data in sources.items()}
-    # warm-up: the run never calls the bare kernels (the slaves use their in-place forms), and their first call
-    # loads them (about 20 ms, which would land in the timed replay)
+    # warm-up: the first steps replayed untimed, so that a first call in this process (a kernel's cache load,
+    # about 20 ms) lands outside the timers
     for name, data in sources.items():
         replay(data, recorded[name][:WARM_UP_STEPS])
     replays = {name: [] for name in sources}
@@ -500,17 +769,17 @@ def print_table(runs: dict, replays: dict, components: dict, args) -> dict:
     for name, results in replays.items():
         proxy = statistics.median(r["proxy_cpu_per_sim"] for r in results)
         kernel = statistics.median(r["kernel_cpu_per_sim"] for r in results)
-        per_wheel = {w: tuple(statistics.median(r["per_wheel_us"][w][k] for r in results) for k in (0, 1))
+        per_wheel = {w: tuple(statistics.median(r["per_wheel_us"][w][k] for r in results) for k in range(3))
                      for w in results[0]["per_wheel_us"]}
         kernels[name] = {"proxy_cpu_per_sim": proxy, "kernel_cpu_per_sim": kernel, "per_wheel_us": per_wheel}
         print(f"  {name + ', proxies':<34} cpu/sim {proxy:8.4f}   x{proxy / alone:6.2f}")
         print(f"  {name + ', bare':<34} cpu/sim {kernel:8.4f}   x{kernel / alone:6.2f}")
-        for wheel, (p_us, k_us) in per_wheel.items():
+        for wheel, (p_us, k_us, cut_us) in per_wheel.items():
             print(f"      {wheel:<20} proxy step {p_us:7.1f} us, bare kernel {k_us:7.1f} us, "
-                  f"proxy/kernel x{p_us / k_us:.2f}")
+                  f"proxy/kernel x{p_us / k_us:.2f} (the cut alone {cut_us:.1f} us)")
     print(f"(f) replays {min(args.end_time, args.record_time):g} s of recorded wheel states")
-    print("per-step components (us), instrumented run (timers add their own cost; rest = Exudyn, "
-          "pre-step callback, orchestrator):")
+    print("per-step components (us, perf_counter, steps 1..N-1), instrumented run (timers add their own cost; "
+          "rest = Exudyn, pre-step callback, orchestrator):")
     columns = (*COMPONENTS, "rest", "total")
     print(f"  {'':<20}" + "".join(f"{c:>17}" for c in columns))
     for name, per_step in components.items():
@@ -518,6 +787,53 @@ def print_table(runs: dict, replays: dict, components: dict, args) -> dict:
     return {"end_time_s": args.end_time, "repeats": args.repeats, "runs": runs, "medians": medians,
             "ratios_to_exudyn_alone": {k: v / alone for k, v in medians.items()},
             "kernels": kernels, "components_us_per_step": components}
+
+
+COUNTED_CASES = ("(b) MBS floor", "(c) bekker-bekker", "(e) scm-scm")
+TARGETS = {"(b) MBS floor": 2.0, "(c) bekker-bekker": 3.0, "(e) scm-scm": 12.0}  # issue 11, item 2: x (a)
+SCM_PROXY_TARGET = 1.2  # the per-wheel SCM proxy step over its compiled kernel alone
+KERNELS_OF = {"(c) bekker-bekker": "(f) bekker-bekker kernels", "(e) scm-scm": "(f) scm-scm kernels"}
+
+
+def floor_and_targets(results: dict, primitives: dict, counts: dict) -> dict:
+    """The floor's lower bound and every target's verdict from this run's figures."""
+    alone_us = primitives["exudyn alone"]
+    bounds, verdicts = {}, {}
+    for case, limit in TARGETS.items():
+        kernels = results["kernels"].get(KERNELS_OF.get(case), {"per_wheel_us": {}})["per_wheel_us"]
+        bounds[case] = irreducible_us(primitives, counts[case], counts[case]["wheels"],
+                                      sum(k_us for _, k_us, _ in kernels.values()), plane=case == "(c) bekker-bekker")
+        parts = {k: v for k, v in results["components_us_per_step"][case].items() if k != "total"}
+        measured = results["ratios_to_exudyn_alone"][case]
+        verdicts[f"{case} <= {limit:g} x (a)"] = (measured, target_verdict(measured, limit, parts, bounds[case],
+                                                                            alone_us))
+    for wheel, (p_us, k_us, cut_us) in results["kernels"]["(f) scm-scm kernels"]["per_wheel_us"].items():
+        parts = {"kernel": k_us, "window cut": cut_us, "the proxy's checks and staging, the slave's slip":
+                 p_us - k_us - cut_us}
+        verdicts[f"SCM proxy {wheel} <= {SCM_PROXY_TARGET:g} x kernel"] = (
+            p_us / k_us, target_verdict(p_us / k_us, SCM_PROXY_TARGET, parts, {"kernel": k_us}, k_us))
+    floor = results["components_us_per_step"]["(b) MBS floor"]
+    return {"primitives_us": primitives, "counts_per_step": counts, "irreducible_us_per_step": bounds,
+            "floor_lower_bound_ratio": sum(bounds["(b) MBS floor"].values()) / alone_us,
+            "floor_instrumented_ratio": floor["total"] / alone_us, "targets": verdicts}
+
+
+def print_floor_and_targets(figures: dict, results: dict) -> None:
+    p, counts = figures["primitives_us"], figures["counts_per_step"]
+    print(f"what the floor is made of (floor model; us per call, timeit min of {PRIMITIVE_REPEATS} x "
+          f"{PRIMITIVE_CALLS}; Exudyn per solver step, min of the solves with and without a pre-step function):")
+    print("  " + ", ".join(f"{name} {value:.2f}" for name, value in p.items()))
+    for case, c in counts.items():
+        print(f"  {case:<20} per step: loads set {c['loads set']:.2f}, servo gain changes {c['gain changes']:.2f}, "
+              f"observer calls {c['observer calls']:.2f} (a row every {c['record_every_steps']} steps)")
+    bound = figures["irreducible_us_per_step"]["(b) MBS floor"]
+    print("  floor lower bound (us per step): " + " + ".join(f"{k} {v:.2f}" for k, v in bound.items())
+          + f" = {sum(bound.values()):.1f}: x{figures['floor_lower_bound_ratio']:.2f} of (a); measured floor "
+          f"x{results['ratios_to_exudyn_alone']['(b) MBS floor']:.2f} (cpu/sim medians), "
+          f"x{figures['floor_instrumented_ratio']:.2f} (instrumented total over Exudyn alone)")
+    print("targets (issue 11, item 2), this run:")
+    for target, (measured, verdict) in figures["targets"].items():
+        print(f"  {target:<45} x{measured:6.2f}   {verdict}")
 
 
 def main(argv=None) -> int:
@@ -538,8 +854,13 @@ def main(argv=None) -> int:
         runs = median_runs(args, cases, tmp)
         replays = kernel_runs(args, tmp)
         components = {name: instrumented_run(data, tmp / "instrumented") for name, data in cases.items()}
+        short = case_data(min(args.end_time, args.record_time))
+        counts = {name: counting_run(short[name], tmp / "counted") for name in COUNTED_CASES}
+        primitives = floor_primitives(cases["(b) MBS floor"], tmp / "primitives", args.repeats)
         jitter = jitter_runs(args, tmp) if args.jitter_time > 0 else None
     results = print_table(runs, replays, components, args)
+    results["floor"] = floor_and_targets(results, primitives, counts)
+    print_floor_and_targets(results["floor"], results)
     if jitter is not None:
         print_jitter(jitter, args)
         results["jitter"] = {"simulated_s": args.jitter_time, "cases": jitter}
