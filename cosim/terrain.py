@@ -318,6 +318,8 @@ class HeightField:
 
     def commit(self) -> None:
         """Apply all staged changes, owner by owner in sorted order, then clear the stage."""
+        if not self._staged:
+            return  # the common step: no deforming tier
         layers = self.layers
         for owner in sorted(self._staged):
             for layer, i0, j0, delta in self._staged[owner]:
