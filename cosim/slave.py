@@ -161,6 +161,7 @@ class SlaveProxy:
             self._input.plane = ContactPlane(np.zeros(PLANE_SIZE))
             self._serve = self._serve_plane
         elif need == TERRAIN_WINDOW:
+            self._window_bounds = None
             self._serve = self._serve_window
         else:
             self._serve = _serve_nothing
@@ -187,7 +188,13 @@ class SlaveProxy:
                            tr.y_min_m, tr.spacing_m, step.plane.values)
 
     def _serve_window(self, step: StepInput, state: WheelState) -> None:
-        step.window = self._window(state)
+        """The same window while the footprint covers the same nodes (a wheel at 0.1 m/s crosses a 1 cm node
+        every 100 steps of 1 ms): its layers are views of the terrain's arrays, which the commit changes in
+        place, so the slave still reads the soil as committed after the previous step."""
+        bounds = self._footprint_bounds(state)
+        if bounds != self._window_bounds:
+            self._window_bounds = bounds
+            step.window = self._cut_window(*bounds)
 
     def _plane(self, state: WheelState) -> ContactPlane:
         """The contact plane under the wheel in ``state`` (a new one; the step fills its own in place)."""
@@ -198,13 +205,18 @@ class SlaveProxy:
         return plane
 
     def _window(self, state: WheelState) -> TerrainWindow:
+        """The window under the wheel in ``state`` (a new one)."""
+        return self._cut_window(*self._footprint_bounds(state))
+
+    def _footprint_bounds(self, state: WheelState) -> tuple[int, int, int, int]:
         c, a, tr = state.position_m, state.rotation[:, 1], self.terrain
         nx, ny = tr.heights.shape
-        i0, i1, j0, j1 = footprint_window(c[0], c[1], a[0], a[1], self._window_half_length_m,
-                                          0.5 * self.wheel.width_m, self.info.window_margin_nodes, tr.x_min_m,
-                                          tr.y_min_m, tr.spacing_m, nx, ny)
-        return TerrainWindow(i0, j0, tr.x_min_m, tr.y_min_m, tr.spacing_m,
-                             tr.window(i0, i1, j0, j1, self._layer_names))
+        return footprint_window(c[0], c[1], a[0], a[1], self._window_half_length_m, 0.5 * self.wheel.width_m,
+                                self.info.window_margin_nodes, tr.x_min_m, tr.y_min_m, tr.spacing_m, nx, ny)
+
+    def _cut_window(self, i0: int, i1: int, j0: int, j1: int) -> TerrainWindow:
+        tr = self.terrain
+        return TerrainWindow(i0, j0, tr.x_min_m, tr.y_min_m, tr.spacing_m, tr.window(i0, i1, j0, j1, self._layer_names))
 
     # -- what comes back ---------------------------------------------------------------------------------
     def _check(self, result: StepResult, t_s: float) -> None:

@@ -275,3 +275,21 @@ def test_the_time_of_the_last_step_is_that_of_the_last_completed_step_or_t_n():
                                      _rough_terrain(), 0.01, 10, t0_s=0.5)
     finished.run()
     assert finished.time_of_last_step() == 0.5 + 10 * 0.01
+
+
+def test_the_window_is_cut_anew_only_when_the_footprint_moves_onto_other_nodes():
+    """The proxy keeps the window while the wheel's footprint covers the same nodes; the slave still sees every
+    commit (checked by the digging test above), and a new window once the wheel has moved a node on."""
+    windows = []
+
+    class WindowKeeper(DiggingSlave):
+        def do_step(self, step):
+            windows.append((step.window, (step.window.i0, step.window.j0, step.window.shape)))
+            return super().do_step(step)
+
+    master = KinematicMaster({"a": (1.0, 0.0, 0.1)}, velocity_m_per_s=(0.5, 0.0, 0.0))  # 5 mm per step, 2 cm nodes
+    FixedStepOrchestrator(master, [SlaveProxy("a", WindowKeeper(1e-4))], _rough_terrain(), 0.01, 20).run()
+    assert windows[0][1][0] < windows[-1][1][0]  # it moved on by several nodes
+    for (window, nodes), (previous, previous_nodes) in zip(windows[1:], windows):
+        assert (window is previous) == (nodes == previous_nodes)
+    assert len({id(w) for w, _ in windows}) <= len(windows) / 2
