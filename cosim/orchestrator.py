@@ -101,7 +101,7 @@ class _ObserverSchedule:
         """The on_step methods due at step n, in the observers' order; moves next_due past n."""
         final = n >= self.n_steps
         calls = [on_step for every, on_step in self.entries if final or n % every == 0]
-        if final or not self.periods:
+        if final:
             self.next_due = self.n_steps + 1
         else:
             self.next_due = min(min((n // every + 1) * every for every in self.periods), self.n_steps)
@@ -172,7 +172,7 @@ class FixedStepOrchestrator:
         self._schedule = _ObserverSchedule(self.observers, self.n_steps)
 
     def macro_step(self, n: int) -> None:
-        t = self.t0_s + n * self.step_s
+        t = self.time(n)
         if PENDING.signal_name is not None:  # SIGINT/SIGTERM noted by cosim.interrupt: stop here, in plain Python
             raise PENDING.stop(t)
         states = self.master.wheel_states(t)

@@ -183,9 +183,7 @@ class SlaveProxy:
 
     # -- terrain served ----------------------------------------------------------------------------------
     def _serve_plane(self, step: StepInput, state: WheelState) -> None:
-        w, tr = self.wheel, self.terrain
-        contact_plane_into(state.position_m, state.rotation, w.radius_m, w.width_m, tr.heights, tr.x_min_m,
-                           tr.y_min_m, tr.spacing_m, step.plane.values)
+        self._fill_plane(state, step.plane.values)
 
     def _serve_window(self, step: StepInput, state: WheelState) -> None:
         """The same window while the footprint covers the same nodes (a wheel at 0.1 m/s crosses a 1 cm node
@@ -199,10 +197,13 @@ class SlaveProxy:
     def _plane(self, state: WheelState) -> ContactPlane:
         """The contact plane under the wheel in ``state`` (a new one; the step fills its own in place)."""
         plane = ContactPlane(np.zeros(PLANE_SIZE))
+        self._fill_plane(state, plane.values)
+        return plane
+
+    def _fill_plane(self, state: WheelState, values: np.ndarray) -> None:
         w, tr = self.wheel, self.terrain
         contact_plane_into(state.position_m, state.rotation, w.radius_m, w.width_m, tr.heights, tr.x_min_m,
-                           tr.y_min_m, tr.spacing_m, plane.values)
-        return plane
+                           tr.y_min_m, tr.spacing_m, values)
 
     def _window(self, state: WheelState) -> TerrainWindow:
         """The window under the wheel in ``state`` (a new one)."""
