@@ -17,6 +17,11 @@ class SimulationError(CosimError):
     """A run that cannot go on; the message names the wheel or slave and the simulation time."""
 
 
+class SlaveUnavailable(SimulationError):
+    """A remote slave that is gone, hung or answers nonsense: names the wheel, its address, what went unanswered
+    and the simulation time (a fallback tier may take over from that step)."""
+
+
 class SolverError(SimulationError):
     """The master's integrator gave up (e.g. Newton did not converge) at simulation time ``time_s``."""
 
