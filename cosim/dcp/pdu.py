@@ -428,6 +428,7 @@ _CONVERT_ON_DECODE = {
     "op_mode": _enum_field(OpMode, ErrorCode.INVALID_OP_MODE),
     "source_data_type": _enum_field(DataType, ErrorCode.INVALID_SOURCE_DATA_TYPE),
     "scope": _enum_field(Scope, ErrorCode.INVALID_SCOPE),
+    "transport_protocol": _enum_field(TransportProtocol, ErrorCode.INVALID_TRANSPORT_PROTOCOL),
     "error_code": _error_code,
     "ip": _ip_from_wire,
 }
@@ -544,27 +545,27 @@ def decode(datagram):
     try:
         return _decode_typed(datagram, type_id)
     except PduError as exc:
-        exc.type_id, exc.seq = type_id, seq
-        raise
+        name = PduType(type_id).name if type_id in PduType._value2member_map_ else f"PDU type 0x{type_id:02x}"
+        raise PduError(exc.code, f"{name}: {exc}", type_id, seq) from None
 
 
 def _decode_typed(datagram, type_id: int):
     if type_id == _DAT:
-        _require_length(datagram, type_id, len(datagram) >= DATA_HEADER.size, f">= {DATA_HEADER.size}")
+        _require_length(datagram, len(datagram) >= DATA_HEADER.size, f">= {DATA_HEADER.size}")
         _, seq, data_id = DATA_HEADER.unpack_from(datagram)
         return Data(seq, data_id, bytes(datagram[DATA_HEADER.size:]))
     layout = _BY_TYPE_ID.get(type_id)
     if layout is None:
-        known = f"{PduType(type_id).name} is not supported here" if type_id in PduType._value2member_map_ \
-            else "unknown PDU type id"
-        raise PduError(ErrorCode.NOT_SUPPORTED_PDU, f"PDU type 0x{type_id:02x}: {known}")
+        known = type_id in PduType._value2member_map_
+        raise PduError(ErrorCode.NOT_SUPPORTED_PDU, "defined by DCP 1.0, not supported here" if known
+                       else "unknown type id")
     if type_id in _NETWORK_INFORMATION:
-        _check_transport(datagram, type_id)
+        _check_transport(datagram)
     fixed = layout.struct.size
     if layout.tail:
-        _require_length(datagram, type_id, len(datagram) >= fixed, f">= {fixed}")
+        _require_length(datagram, len(datagram) >= fixed, f">= {fixed}")
     else:
-        _require_length(datagram, type_id, len(datagram) == fixed, str(fixed))
+        _require_length(datagram, len(datagram) == fixed, str(fixed))
     values = layout.struct.unpack_from(datagram)[1:]
     kwargs = {name: _CONVERT_ON_DECODE.get(name, _same)(value) for name, value in zip(layout.wire_fields, values)}
     if layout.tail:
@@ -576,16 +577,14 @@ def _same(value):
     return value
 
 
-def _require_length(datagram, type_id: int, ok: bool, expected: str) -> None:
+def _require_length(datagram, ok: bool, expected: str) -> None:
     if not ok:
-        raise PduError(ErrorCode.INVALID_LENGTH,
-                       f"{PduType(type_id).name}: {len(datagram)} bytes, expected {expected}")
+        raise PduError(ErrorCode.INVALID_LENGTH, f"{len(datagram)} bytes, expected {expected}")
 
 
-def _check_transport(datagram, type_id: int) -> None:
+def _check_transport(datagram) -> None:
     """The network information's layout depends on its transport protocol (byte 6): only IPv4 ones are read."""
-    _require_length(datagram, type_id, len(datagram) >= 7, "13")
-    protocol = _enum_field(TransportProtocol, ErrorCode.INVALID_TRANSPORT_PROTOCOL)(datagram[6])
+    _require_length(datagram, len(datagram) >= 7, "13")
+    protocol = _CONVERT_ON_DECODE["transport_protocol"](datagram[6])
     if protocol not in _IPV4_TRANSPORTS:
-        raise PduError(ErrorCode.NOT_SUPPORTED_TRANSPORT_PROTOCOL,
-                       f"{PduType(type_id).name}: transport protocol {protocol.name} is not supported")
+        raise PduError(ErrorCode.NOT_SUPPORTED_TRANSPORT_PROTOCOL, f"transport protocol {protocol.name} is not supported")
