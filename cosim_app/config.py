@@ -365,9 +365,10 @@ def _read_terrain(s: _Section, base_dir: Path) -> TerrainSpec:
     return TerrainSpec(**spec)
 
 
-def _read_contact(s: _Section, base_dir: Path) -> ContactSpec:
+def _read_contact(s: _Section, base_dir: Path, wheel_id: str | None = None) -> ContactSpec:
     """A contact mapping: its ``type`` (cosim_app.registry) and the type's parameters; ``base_dir`` is the YAML
-    file's folder, where a ``module:Class`` type's module is looked for first."""
+    file's folder, where a ``module:Class`` type's module is looked for first; ``wheel_id`` the wheel it
+    belongs to (None: wheel_defaults, rigs), for parameters that declare ``takes_wheel_id``."""
     kind = s.raw("type")
     slave_cls = registry.slave_class(kind, s.key_path("type"), base_dir)
     params_cls = registry.parameters_class(slave_cls)
@@ -375,6 +376,8 @@ def _read_contact(s: _Section, base_dir: Path) -> ContactSpec:
     if params_cls is None:
         s.done()
         return ContactSpec(kind, slave_cls, None, soil)
+    if getattr(params_cls, "takes_wheel_id", False):  # parameters defaulting to their wheel (a replayed run)
+        return ContactSpec(kind, slave_cls, params_cls.from_config(s, base_dir, wheel_id), soil)
     if hasattr(params_cls, "from_config"):  # structured parameters (FMU variable mappings)
         return ContactSpec(kind, slave_cls, params_cls.from_config(s, base_dir), soil)
     try:
@@ -427,7 +430,7 @@ def _read_rover(s: _Section, base_dir: Path):
         wheels.append(WheelEntry(
             wheel_id=wheel_id, mount_position_m=w.vector("mount_position_m", 3, field_bounds(WheelParameters, "mount_position_m")),
             geometry=_read_geometry(w, geometry), drive=_read_drive(w.section("drive"), drive),
-            contact=_read_contact(_Section(contact_data, w.key_path("contact")), base_dir)))
+            contact=_read_contact(_Section(contact_data, w.key_path("contact")), base_dir, wheel_id)))
         w.done()
     s.done()
     return rover, tuple(wheels)

@@ -29,6 +29,7 @@ SLAVES = {
     "scm": "contact_slaves.scm:ScmSlave",
     "none": "contact_slaves.zero:ZeroSlave",
     "fmu": "cosim.fmu:FmuSlave",  # any FMI 2.0 / 3.0 co-simulation FMU
+    "replay": "contact_slaves.replay:ReplaySlave",  # one wheel's wrench from an earlier run's timeseries.csv
 }
 MASTERS = {
     "rover": "master:build_rover",  # the 3D rover, or the planar one (rover.planar)
