@@ -137,6 +137,7 @@ class FixedStepOrchestrator:
             self._prepare_step()
             with garbage_collected_between_steps():
                 self.master.advance(self.t0_s, self.step_s, self.n_steps, self.macro_step)
+            self._advanced()
             self._observe(self.n_steps, self.master.wheel_states(self.time(self.n_steps)), self.last_results)
             self.finished = True
         except SolverError as exc:
@@ -170,6 +171,9 @@ class FixedStepOrchestrator:
         tr = self.terrain
         self._extent = (tr.x_min_m, tr.x_max_m, tr.y_min_m, tr.y_max_m)
         self._schedule = _ObserverSchedule(self.observers, self.n_steps)
+
+    def _advanced(self) -> None:
+        """Called once when the master has integrated the last step (a real-time run notes its lateness)."""
 
     def macro_step(self, n: int) -> None:
         t = self.time(n)

@@ -12,6 +12,11 @@ parameter dataclass in ``Parameters`` (None: none). It never holds the shared te
 the contact plane or the window it asked for, and stages the window changes a deforming slave returns;
 the orchestrator commits them once per step, after every slave stepped.
 
+A slave outside the process MAY also offer two-phase stepping, ``send_step(StepInput) -> None`` and
+``receive_step(deadline_s) -> StepResult | None`` (deadline on time.perf_counter(); None: nothing newer by
+then, the slave keeps its last result): the proxy's ``begin_step`` / ``finish_step`` serve and check around
+them, so that a real-time run (cosim.realtime) steps the other wheels while the reply travels.
+
 ``get_state`` / ``set_state`` exist only for slaves whose ``info.can_save_state`` is True (they can be
 rolled back, e.g. for iterative coupling); the others raise :class:`SlaveStateNotSupported`.
 """
@@ -179,6 +184,32 @@ class SlaveProxy:
         self._check(result, t_s)
         if result.terrain_changes:
             self._stage(result.terrain_changes, step.window, t_s)
+        return result
+
+    @property
+    def two_phase(self) -> bool:
+        """Whether the slave offers two-phase stepping (``send_step`` and ``receive_step``): a real-time run
+        sends it the step, steps the other wheels and then takes its reply by a deadline."""
+        return callable(getattr(self.slave, "send_step", None)) and callable(getattr(self.slave, "receive_step", None))
+
+    def begin_step(self, t_s: float, step_s: float, state: WheelState) -> None:
+        """Two-phase stepping, first half: serve the slave its terrain and send it the step at t_s."""
+        if self.phase != _STARTED:
+            self._require("begin_step", _STARTED)
+        step = self._input
+        step.t_s, step.step_s, step.state = t_s, step_s, state
+        self._serve(step, state)
+        self.slave.send_step(step)
+
+    def finish_step(self, deadline_s: float) -> StepResult | None:
+        """Two-phase stepping, second half: the slave's reply by ``deadline_s`` (time.perf_counter()), checked and
+        staged; None if nothing newer arrived by then (the caller decides what the wheel gets)."""
+        result = self.slave.receive_step(deadline_s)
+        if result is not None:
+            step = self._input
+            self._check(result, step.t_s)
+            if result.terrain_changes:
+                self._stage(result.terrain_changes, step.window, step.t_s)
         return result
 
     # -- terrain served ----------------------------------------------------------------------------------

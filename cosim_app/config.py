@@ -23,6 +23,8 @@ import yaml
 
 from cosim.errors import ConfigError
 from cosim.contract import units_from_name
+from cosim.fallback import combined_terrain
+from cosim.realtime import DEADLINE_POLICIES
 from cosim.terrain import SoilParameters
 from master import DriveParameters, RoverParameters, SolverParameters, WheelParameters
 
@@ -200,6 +202,8 @@ def _read_fields(s: _Section, fields, values: dict) -> dict:
             values[f.name] = s.string(f.name, choices=f.metadata.get("choices"))
         elif isinstance(default, tuple):
             values[f.name] = s.vector(f.name, len(default), f.metadata)
+        elif dataclasses.is_dataclass(default):
+            values[f.name] = read_dataclass(s.section(f.name), type(default), default)
         else:
             values[f.name] = s.number(f.name, f.metadata)
     return values
@@ -228,6 +232,15 @@ def read_soil(section: _Section, base: SoilParameters | None = None) -> SoilPara
 
 # -- scenario ----------------------------------------------------------------------------------------
 @dataclass(frozen=True)
+class RealTimeSettings:
+    """``simulation.realtime``: the run paced by the wall clock (cosim.realtime)."""
+
+    enabled: bool = False
+    deadline_policy: str = field(default="warn", metadata={"choices": DEADLINE_POLICIES})
+    reply_budget_s: float | None = field(default=None, metadata=POSITIVE)  # None: half the communication step
+
+
+@dataclass(frozen=True)
 class SimulationSettings:
     end_time_s: float = field(default=20.0, metadata=POSITIVE)
     communication_step_s: float = field(default=1e-3, metadata=POSITIVE)
@@ -241,6 +254,7 @@ class SimulationSettings:
                                              metadata=field_bounds(SolverParameters, "newton_relative_tolerance"))
     record_every_steps: int = field(default=10, metadata={"min": 1})
     t0_s: float = field(default=0.0, metadata=SIGNED)
+    realtime: RealTimeSettings = RealTimeSettings()
 
     @property
     def n_steps(self) -> int:
@@ -266,6 +280,7 @@ class ContactSpec:
     slave_class: type  # a cosim.slave.ContactSlave subclass
     params: Any  # an instance of the slave class's Parameters dataclass (None: it takes none)
     soil: SoilParameters | None = None  # None: the terrain's soil
+    on_failure: ContactSpec | None = None  # the fallback tier (cosim.fallback), its type read from "fallback"
 
 
 @dataclass(frozen=True)
@@ -318,6 +333,10 @@ def _read_simulation(s: _Section) -> SimulationSettings:
     if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio):
         raise ConfigError(s.key_path("end_time_s"), f"must be a whole number of communication steps "
                                                      f"({sim.communication_step_s:g} s), got {ratio:.6g} steps")
+    budget = sim.realtime.reply_budget_s
+    if budget is not None and budget > sim.communication_step_s:
+        raise ConfigError(f"{s.key_path('realtime')}.reply_budget_s", f"must be <= the communication step "
+                                                                      f"({sim.communication_step_s:g} s), got {budget:g}")
     return sim
 
 
@@ -365,26 +384,41 @@ def _read_terrain(s: _Section, base_dir: Path) -> TerrainSpec:
     return TerrainSpec(**spec)
 
 
-def _read_contact(s: _Section, base_dir: Path, wheel_id: str | None = None) -> ContactSpec:
-    """A contact mapping: its ``type`` (cosim_app.registry) and the type's parameters; ``base_dir`` is the YAML
+def _read_contact(s: _Section, base_dir: Path, wheel_id: str | None = None, type_key: str = "type") -> ContactSpec:
+    """A contact mapping: its ``type`` (cosim_app.registry), the type's parameters and its ``on_failure``
+    fallback (a contact mapping whose type is given as ``fallback``: ``type_key``); ``base_dir`` is the YAML
     file's folder, where a ``module:Class`` type's module is looked for first; ``wheel_id`` the wheel it
     belongs to (None: wheel_defaults, rigs), for parameters that declare ``takes_wheel_id``."""
-    kind = s.raw("type")
-    slave_cls = registry.slave_class(kind, s.key_path("type"), base_dir)
+    kind = s.raw(type_key)
+    slave_cls = registry.slave_class(kind, s.key_path(type_key), base_dir)
     params_cls = registry.parameters_class(slave_cls)
     soil = read_soil(s.section("soil")) if s.has("soil") else None
+    on_failure = _read_on_failure(s, slave_cls, base_dir, wheel_id) if type_key == "type" else None
     if params_cls is None:
         s.done()
-        return ContactSpec(kind, slave_cls, None, soil)
+        return ContactSpec(kind, slave_cls, None, soil, on_failure)
     if getattr(params_cls, "takes_wheel_id", False):  # parameters defaulting to their wheel (a replayed run)
-        return ContactSpec(kind, slave_cls, params_cls.from_config(s, base_dir, wheel_id), soil)
+        return ContactSpec(kind, slave_cls, params_cls.from_config(s, base_dir, wheel_id), soil, on_failure)
     if hasattr(params_cls, "from_config"):  # structured parameters (FMU variable mappings)
-        return ContactSpec(kind, slave_cls, params_cls.from_config(s, base_dir), soil)
+        return ContactSpec(kind, slave_cls, params_cls.from_config(s, base_dir), soil, on_failure)
     try:
         require_bounds(params_cls)
     except TypeError as exc:  # a tier's own parameters, found when a scenario first names the tier
-        raise ConfigError(s.key_path("type"), f"{kind!r}: {exc}") from None
-    return ContactSpec(kind, slave_cls, read_dataclass(s, params_cls), soil)
+        raise ConfigError(s.key_path(type_key), f"{kind!r}: {exc}") from None
+    return ContactSpec(kind, slave_cls, read_dataclass(s, params_cls), soil, on_failure)
+
+
+def _read_on_failure(s: _Section, primary_cls: type, base_dir: Path, wheel_id: str | None) -> ContactSpec | None:
+    """``on_failure: {fallback: <tier>, <its parameters>}``: the tier that steps the wheel if its slave fails."""
+    if not s.has("on_failure"):
+        return None
+    section = s.section("on_failure")
+    fallback = _read_contact(section, base_dir, wheel_id, type_key="fallback")
+    try:
+        combined_terrain(primary_cls.info, fallback.slave_class.info)
+    except ValueError as exc:
+        raise ConfigError(section.key_path("fallback"), f"{fallback.type!r} {exc}") from None
+    return fallback
 
 
 def _read_geometry(s: _Section, base: dict) -> dict:

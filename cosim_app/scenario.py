@@ -17,13 +17,15 @@ from pathlib import Path
 
 from .config import Scenario, SimulationSettings, TerrainSpec
 from cosim.errors import ConfigError, Interrupted, OutputError
+from cosim.fallback import FallbackSlave
 from cosim.interrupt import PENDING
 from cosim.orchestrator import FixedStepOrchestrator
+from cosim.realtime import RealTimeOrchestrator
 from .plots import draw_run_plots
 from .plausibility import PlausibilityGuard
 from cosim.recorder import CsvRecorder, ProgressBar
 from .run_folder import RUN_OUTPUTS, move_earlier_results
-from cosim.slave import SlaveProxy
+from cosim.slave import ContactSlave, SlaveProxy
 from cosim.terrain import HeightField, HeightMapError, flat_terrain, load_height_map, ramp_terrain
 from master import DriveParameters, RoverParameters, SolverParameters, WheelParameters
 from .registry import make_slave, master_builder
@@ -72,7 +74,25 @@ def check_start_on_terrain(scenario: Scenario, terrain: HeightField) -> None:
 
 
 def build_slaves(scenario: Scenario) -> list[SlaveProxy]:
-    return [SlaveProxy(w.wheel_id, make_slave(w.contact), w.contact.type) for w in wheels_in_canonical_order(scenario)]
+    return [SlaveProxy(w.wheel_id, build_slave(w.contact), w.contact.type) for w in wheels_in_canonical_order(scenario)]
+
+
+def build_slave(contact) -> ContactSlave:
+    """The slave of a contact (config.ContactSpec), wrapped with its ``on_failure`` fallback tier if it has one."""
+    slave = make_slave(contact)
+    if contact.on_failure is None:
+        return slave
+    return FallbackSlave(slave, make_slave(contact.on_failure), contact.on_failure.type)
+
+
+def build_orchestrator(sim: SimulationSettings, master, slaves, terrain, observers) -> FixedStepOrchestrator:
+    """The fixed-step orchestrator, paced by the wall clock if ``simulation.realtime.enabled``."""
+    steps = (master, slaves, terrain, sim.communication_step_s, sim.n_steps, sim.t0_s, observers)
+    realtime = sim.realtime
+    if not realtime.enabled:
+        return FixedStepOrchestrator(*steps)
+    return RealTimeOrchestrator(*steps, deadline_policy=realtime.deadline_policy,
+                                reply_budget_s=realtime.reply_budget_s)
 
 
 def _versions() -> dict[str, str]:
@@ -237,8 +257,7 @@ def run_parts(parts: RunParts, out: Path, progress: bool = True, extra_observers
     observers = [clock, recorder, motion, snapshots, *parts.observers, *extra_observers]
     if progress:
         observers.append(ProgressBar(sim.n_steps, sim.end_time_s))
-    orchestrator = FixedStepOrchestrator(master, slaves, terrain, sim.communication_step_s, sim.n_steps,
-                                         sim.t0_s, observers)
+    orchestrator = build_orchestrator(sim, master, slaves, terrain, observers)
     snapshots.time_now = orchestrator.time_of_last_step
     initial_volume = terrain.volume_m3()
     wall0, cpu0 = time.perf_counter(), time.process_time()
@@ -260,6 +279,7 @@ def run_parts(parts: RunParts, out: Path, progress: bool = True, extra_observers
         stepped_cpu = (clock.last_cpu_s - clock.first_cpu_s) if clock.first_cpu_s is not None else 0.0
         steady_sim = (clock.last_n - clock.first_n) * sim.communication_step_s
         means = recorder.means()
+        slave_figures = {proxy.wheel_id: _slave_figures(proxy.slave) for proxy in slaves}
         summary = {
             "scenario": parts.name,
             "status": _status(error),
@@ -271,8 +291,10 @@ def run_parts(parts: RunParts, out: Path, progress: bool = True, extra_observers
             "cpu_time_s": cpu,
             "first_step_cpu_time_s": first_cpu,
             "cpu_per_sim": stepped_cpu / steady_sim if steady_sim > 0 else None,
-            "wheels": {wheel_id: {"contact": kind, **{f"mean_{k}": v for k, v in means[wheel_id].items()}}
+            "wheels": {wheel_id: {"contact": kind, **{f"mean_{k}": v for k, v in means[wheel_id].items()},
+                                  **slave_figures[wheel_id]}
                        for wheel_id, kind in parts.contacts.items()},
+            "realtime": orchestrator.figures() if isinstance(orchestrator, RealTimeOrchestrator) else None,
             "motion": motion.summary(),
             "outputs": {"timeseries": "timeseries.csv", "log": "run.log", "terrain": snapshots.files, "plots": []},
             "terrain": {"shape": list(terrain.shape), "spacing_m": terrain.spacing_m,
@@ -285,6 +307,18 @@ def run_parts(parts: RunParts, out: Path, progress: bool = True, extra_observers
         _write_summary(out / "summary.json", summary, error)
         _draw_plots(out, snapshots, summary, error)
     return summary
+
+
+def _slave_figures(slave) -> dict:
+    """What a slave reports about its run: a remote slave's ``run_figures()`` as ``remote``, a fallback's
+    ``fallback_figures()`` as ``fallback``."""
+    figures = {}
+    for key, method in (("remote", "run_figures"), ("fallback", "fallback_figures")):
+        report = getattr(slave, method, None)
+        value = report() if report is not None else None
+        if value is not None:
+            figures[key] = value
+    return figures
 
 
 def _draw_plots(out: Path, snapshots: TerrainSnapshots, summary: dict, error) -> None:
