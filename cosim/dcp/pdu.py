@@ -511,25 +511,23 @@ def seq_after(last: int, new: int) -> int:
 def encode(pdu) -> bytes:
     """The datagram of `pdu`; ValueError if a field does not fit its wire type. Enum fields are written as given,
     unchecked (a test can build an invalid PDU this way; `decode` is the strict side)."""
-    if type(pdu) is Data:
-        datagram = DATA_HEADER.pack(_DAT, pdu.seq, pdu.data_id) + bytes(pdu.payload)
-    else:
-        datagram = _encode_fixed(pdu)
+    layout = _BY_CLASS.get(type(pdu))
+    if layout is None and type(pdu) is not Data:
+        raise TypeError(f"not a DCP PDU: {pdu!r}")
+    try:
+        datagram = _encode_fixed(pdu, layout) if layout else (
+            DATA_HEADER.pack(_DAT, pdu.seq, pdu.data_id) + bytes(pdu.payload))
+    except (struct.error, TypeError) as exc:
+        raise ValueError(f"cannot encode {type(pdu).__name__}: {exc}") from None
     if len(datagram) > MAX_DATAGRAM_BYTES:
         raise ValueError(f"{type(pdu).__name__}: {len(datagram)} bytes exceed one UDP datagram "
                          f"({MAX_DATAGRAM_BYTES})")
     return datagram
 
 
-def _encode_fixed(pdu) -> bytes:
-    layout = _BY_CLASS.get(type(pdu))
-    if layout is None:
-        raise TypeError(f"not a DCP PDU: {pdu!r}")
-    try:
-        values = [_CONVERT_ON_ENCODE.get(name, operator.index)(getattr(pdu, name)) for name in layout.wire_fields]
-        fixed = layout.struct.pack(layout.type_id, *values)
-    except (struct.error, TypeError) as exc:
-        raise ValueError(f"cannot encode {pdu!r}: {exc}") from None
+def _encode_fixed(pdu, layout: _Layout) -> bytes:
+    values = [_CONVERT_ON_ENCODE.get(name, operator.index)(getattr(pdu, name)) for name in layout.wire_fields]
+    fixed = layout.struct.pack(layout.type_id, *values)
     return fixed + bytes(getattr(pdu, layout.tail)) if layout.tail else fixed
 
 
