@@ -29,6 +29,7 @@ SLAVES = {
     "scm": "contact_slaves.scm:ScmSlave",
     "none": "contact_slaves.zero:ZeroSlave",
     "fmu": "cosim.fmu:FmuSlave",  # any FMI 2.0 / 3.0 co-simulation FMU
+    "dcp": "cosim.dcp.remote:DcpSlave",  # a remote slave over DCP 1.0 (UDP/IPv4)
     "replay": "contact_slaves.replay:ReplaySlave",  # one wheel's wrench from an earlier run's timeseries.csv
 }
 MASTERS = {
