@@ -392,20 +392,19 @@ class Data:
 # --- layouts -----------------------------------------------------------------------------------------------------
 
 def _enum_field(enum: type[IntEnum], code: ErrorCode):
+    members = enum._value2member_map_  # a dict lookup: several times faster than enum(value)
+
     def convert(value: int):
-        try:
-            return enum(value)
-        except ValueError:
-            raise PduError(code, f"{enum.__name__} {value} is not defined by DCP 1.0") from None
+        member = members.get(value)
+        if member is None:
+            raise PduError(code, f"{enum.__name__} {value} is not defined by DCP 1.0")
+        return member
     return convert
 
 
 def _error_code(value: int):
     # a NACK with a code newer than DCP 1.0 is still a NACK: keep the number
-    try:
-        return ErrorCode(value)
-    except ValueError:
-        return value
+    return ErrorCode._value2member_map_.get(value, value)
 
 
 def _ip_from_wire(value: int) -> str:
@@ -420,6 +419,10 @@ def _uuid_bytes(value) -> bytes:
     value = bytes(value)
     if len(value) != 16:
         raise ValueError(f"slave_uuid must be 16 bytes, got {len(value)}")
+    return value
+
+
+def _same(value):
     return value
 
 
@@ -478,6 +481,8 @@ _LAYOUTS = (
 )
 _BY_TYPE_ID = {layout.type_id: layout for layout in _LAYOUTS}
 _BY_CLASS = {layout.cls: layout for layout in _LAYOUTS}
+_DECODERS = {layout.type_id: tuple((name, _CONVERT_ON_DECODE.get(name, _same)) for name in layout.wire_fields)
+             for layout in _LAYOUTS}
 _NETWORK_INFORMATION = (PduType.CFG_TARGET_NETWORK_INFORMATION, PduType.CFG_SOURCE_NETWORK_INFORMATION)
 _IPV4_TRANSPORTS = (TransportProtocol.UDP_IPV4, TransportProtocol.TCP_IPV4)
 # type ids whose second field is a pdu_seq_id (requests and data): a malformed one can still be answered by seq
@@ -539,17 +544,18 @@ def decode(datagram):
     if size == 0:
         raise PduError(ErrorCode.INVALID_LENGTH, "empty datagram")
     type_id = datagram[0]
-    seq = int.from_bytes(datagram[1:3], "little") if size >= 3 and type_id in _SEQ_FIRST else None
     try:
         return _decode_typed(datagram, type_id)
     except PduError as exc:
+        seq = int.from_bytes(datagram[1:3], "little") if size >= 3 and type_id in _SEQ_FIRST else None
         name = PduType(type_id).name if type_id in PduType._value2member_map_ else f"PDU type 0x{type_id:02x}"
         raise PduError(exc.code, f"{name}: {exc}", type_id, seq) from None
 
 
 def _decode_typed(datagram, type_id: int):
     if type_id == _DAT:
-        _require_length(datagram, len(datagram) >= DATA_HEADER.size, f">= {DATA_HEADER.size}")
+        if len(datagram) < DATA_HEADER.size:
+            raise _length_error(datagram, DATA_HEADER.size, at_least=True)
         _, seq, data_id = DATA_HEADER.unpack_from(datagram)
         return Data(seq, data_id, bytes(datagram[DATA_HEADER.size:]))
     layout = _BY_TYPE_ID.get(type_id)
@@ -560,29 +566,24 @@ def _decode_typed(datagram, type_id: int):
     if type_id in _NETWORK_INFORMATION:
         _check_transport(datagram)
     fixed = layout.struct.size
-    if layout.tail:
-        _require_length(datagram, len(datagram) >= fixed, f">= {fixed}")
-    else:
-        _require_length(datagram, len(datagram) == fixed, str(fixed))
-    values = layout.struct.unpack_from(datagram)[1:]
-    kwargs = {name: _CONVERT_ON_DECODE.get(name, _same)(value) for name, value in zip(layout.wire_fields, values)}
+    if len(datagram) != fixed and not (layout.tail and len(datagram) > fixed):
+        raise _length_error(datagram, fixed, at_least=bool(layout.tail))
+    decoders, values = _DECODERS[type_id], layout.struct.unpack_from(datagram)
+    kwargs = {name: decode_field(value) for (name, decode_field), value in zip(decoders, values[1:])}
     if layout.tail:
         kwargs[layout.tail] = bytes(datagram[fixed:])
     return layout.cls(**kwargs)
 
 
-def _same(value):
-    return value
-
-
-def _require_length(datagram, ok: bool, expected: str) -> None:
-    if not ok:
-        raise PduError(ErrorCode.INVALID_LENGTH, f"{len(datagram)} bytes, expected {expected}")
+def _length_error(datagram, expected: int, at_least: bool) -> PduError:
+    return PduError(ErrorCode.INVALID_LENGTH,
+                    f"{len(datagram)} bytes, expected {'at least ' if at_least else ''}{expected}")
 
 
 def _check_transport(datagram) -> None:
     """The network information's layout depends on its transport protocol (byte 6): only IPv4 ones are read."""
-    _require_length(datagram, len(datagram) >= 7, "13")
+    if len(datagram) < 7:
+        raise _length_error(datagram, 13, at_least=False)
     protocol = _CONVERT_ON_DECODE["transport_protocol"](datagram[6])
     if protocol not in _IPV4_TRANSPORTS:
         raise PduError(ErrorCode.NOT_SUPPORTED_TRANSPORT_PROTOCOL, f"transport protocol {protocol.name} is not supported")
