@@ -269,3 +269,16 @@ def test_a_step_outside_the_recorded_span_stops_the_run_naming_t_and_the_span(tm
     late = slave_for(replay_params(tmp_path / "timeseries.csv", time_offset_s=-0.5))
     with pytest.raises(SimulationError, match=r"t=0\.1 s \+ time_offset_s -0\.5 s = -0\.4 s is outside the span"):
         late.do_step(StepInput(0.1, 0.001, None))
+
+
+def test_a_replay_read_where_no_wheel_id_is_known_needs_the_wheel_key(tmp_path):
+    """wheel_defaults and rig tiers are read without a wheel id: the file is checked, the slave refuses to run."""
+    path = synthetic(tmp_path, [0.0, 0.1])
+    params = ReplayParameters.from_config(_Section({"file": str(path)}, "tiers.replayed"), tmp_path, None)
+    with pytest.raises(ConfigError, match=r"^contact\.wheel: a replay of .* outside a rover's wheels \(a rig tier\) "
+                                          r"needs the wheel id of the recorded run$"):
+        ReplaySlave(params)
+    with pytest.raises(ConfigError, match=r"^tiers\.replayed\.file: .*time_s does not increase on line 3"):
+        ReplayParameters.from_config(_Section({"file": str(write_csv(
+            tmp_path / "bad.csv", [0.0, 0.0], {f"w.{c}": [0.0, 0.0] for c in WRENCH}))}, "tiers.replayed"),
+            tmp_path, None)
