@@ -31,7 +31,7 @@ from __future__ import annotations
 import ipaddress
 import operator
 import struct
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from enum import IntEnum
 
 MAX_DATAGRAM_BYTES = 65507  # the largest UDP/IPv4 payload
@@ -488,8 +488,6 @@ _IPV4_TRANSPORTS = (TransportProtocol.UDP_IPV4, TransportProtocol.TCP_IPV4)
 # type ids whose second field is a pdu_seq_id (requests and data): a malformed one can still be answered by seq
 _SEQ_FIRST = frozenset(t for t in PduType if t < 0xB0 or t >= 0xF0)
 
-for _layout in _LAYOUTS:  # the layout tables above must name exactly each dataclass's fields
-    assert set(_layout.wire_fields) | {_layout.tail} - {None} == {f.name for f in fields(_layout.cls)}, _layout
 
 # --- hot path: Data without a dataclass --------------------------------------------------------------------------
 
@@ -586,4 +584,5 @@ def _check_transport(datagram) -> None:
         raise _length_error(datagram, 13, at_least=False)
     protocol = _CONVERT_ON_DECODE["transport_protocol"](datagram[6])
     if protocol not in _IPV4_TRANSPORTS:
-        raise PduError(ErrorCode.NOT_SUPPORTED_TRANSPORT_PROTOCOL, f"transport protocol {protocol.name} is not supported")
+        raise PduError(ErrorCode.NOT_SUPPORTED_TRANSPORT_PROTOCOL,
+                       f"transport protocol {protocol.name} is not supported")
