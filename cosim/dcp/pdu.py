@@ -6,7 +6,8 @@ Wire format (DCP 1.0 PDU tables, checked against DCPLib's `include/core/dcp/mode
 one datagram is exactly one PDU: DCPLib keeps a 4-byte length indicator in front of its PDU buffers
 (`PDU_LENGTH_INDICATOR_SIZE`, its field offsets count from after it), but its UDP socket sends
 `serializePdu()` = the buffer after those 4 bytes, `getPduSize()` long, and receives into the buffer at +4: the
-prefix is never on the wire over UDP.
+prefix is never on the wire over UDP. (Its UDP sockets receive into a 1024-byte buffer: a DCPLib peer takes
+datagrams of at most 1024 bytes, whatever maxPduSize says.)
 
 Layouts (byte offsets; S = pdu_seq_id u16, R = receiver u8, St = state_id u8):
 - STC_deregister/prepare/configure/initialize/send_outputs/stop/reset: type, S@1, R@3, St@4 (5 bytes);
