@@ -24,8 +24,9 @@ def module_files() -> dict[str, Path]:
     """Dotted module name -> source file (a package's __init__.py under the package's name)."""
     modules = {}
     for package in PACKAGES:
-        for path in sorted((ROOT / package).glob("*.py")):
-            modules[package if path.stem == "__init__" else f"{package}.{path.stem}"] = path
+        for path in sorted((ROOT / package).rglob("*.py")):  # subpackages (cosim/dcp) too
+            parts = path.relative_to(ROOT).with_suffix("").parts
+            modules[".".join(parts[:-1] if path.stem == "__init__" else parts)] = path
     return modules
 
 
