@@ -5,6 +5,7 @@ The server runs on a thread on a free loopback port; the test plays the master (
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import os
 import random
 import signal
@@ -22,12 +23,14 @@ import pytest
 from contact_slaves.bekker import BekkerParameters, BekkerSlave
 from contact_slaves.penalty import PenaltyParameters, PenaltySlave
 from contact_slaves.scm import ScmSlave
-from cosim.contract import ContactPlane, StepInput, WheelSpec, WheelState
+from cosim.contract import (ContactPlane, Diagnostic, SlaveInfo, StepInput, StepResult, WheelSpec, WheelState,
+                            Wrench)
 from cosim.dcp import pdu as dcp
 from cosim.dcp.description import canonical_description, read_slave_description
 from cosim.dcp.pdu import ErrorCode, State
 from cosim.dcp.server import OUTCOMES, DcpSlaveServer
 from cosim.errors import ConfigError
+from cosim.slave import ContactSlave
 from cosim.terrain import SoilParameters
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -61,7 +64,7 @@ class Master:
     """The test's side of a session: numbered requests, decoded replies."""
 
     def __init__(self, server, host="127.0.0.1"):
-        self.server, self.seq, self.data_seq = server, 0, 0
+        self.server, self.seq, self.data_seq, self.sent = server, 0, 0, 0
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind((host, 0))
         self.sock.settimeout(2.0)
@@ -73,6 +76,7 @@ class Master:
         self.sock.close()
 
     def send(self, datagram: bytes):
+        self.sent += 1
         self.sock.sendto(datagram, (self.server.host, self.server.port))
 
     def request(self, make, *fields):
@@ -84,6 +88,27 @@ class Master:
 
     def receive(self):
         return dcp.decode(self.sock.recv(70000))
+
+    def drain(self) -> list:
+        """The replies waiting now, decoded."""
+        replies = []
+        self.sock.setblocking(False)
+        try:
+            while True:
+                replies.append(dcp.decode(self.sock.recv(70000)))
+        except BlockingIOError:
+            return replies
+        finally:
+            self.sock.settimeout(2.0)
+
+    def replies_until_in_step(self) -> list:
+        """The replies before the answer to an INF_state sent now: all the server owes for what came before."""
+        self.seq += 1
+        self.send(dcp.encode(dcp.InfState(self.seq, 1)))
+        replies = []
+        while not (replies and isinstance(replies[-1], dcp.StateAck) and replies[-1].resp_seq == self.seq):
+            replies.append(self.receive())
+        return replies[:-1]
 
     def nothing_arrives(self, within_s=0.1) -> bool:
         self.sock.settimeout(within_s)
@@ -142,9 +167,12 @@ class Master:
         return np.frombuffer(data.payload, "<f8")
 
     def finish(self):
-        self.ack(dcp.Stop, State.RUNNING)
-        self.notified(State.STOPPED)
+        self.finish_from(State.RUNNING)
         self.ack(dcp.Deregister, State.STOPPED)
+
+    def finish_from(self, state):
+        self.ack(dcp.Stop, state)
+        self.notified(State.STOPPED)
 
 
 @pytest.fixture
@@ -193,3 +221,248 @@ def test_nrt_session_register_to_deregister_and_outputs_equal_the_tiers_own_step
     assert second.tobytes() == expected.tobytes()
     assert counters["data_in"] == 2 and counters["data_out"] == 2
     assert counters["missing_inputs"] == counters["lost"] == counters["nacks"] == 0
+
+
+class EchoSlave(ContactSlave):
+    """Force = the wheel position, torque = its velocity; diagnostics: the step's time and the steps taken."""
+
+    info = SlaveInfo(diagnostics=(Diagnostic("step_time_s", "s"), Diagnostic("steps_taken", "1")))
+
+    def __init__(self):
+        self.calls = 0
+
+    def do_step(self, step):
+        self.calls += 1
+        return StepResult(Wrench(step.state.position_m.copy(), step.state.velocity_m_per_s.copy()),
+                          np.array([step.t_s, float(self.calls)]))
+
+
+def _echo_session(master, time_mapped=True):
+    description = master.server.description
+    inputs = [n for n in _names(description, "input") if time_mapped or n != "time_s"]
+    master.configure(inputs, _names(description, "output"))
+    master.run()
+    return inputs
+
+
+def _inputs(position_x_m, time_s=None):
+    state = STATE.copy()
+    state[0] = position_x_m
+    return state if time_s is None else np.concatenate(([time_s], state))
+
+
+def test_time_is_the_mapped_input_or_an_integer_count_of_resolutions(master_of):
+    with served(EchoSlave) as server:
+        master = master_of(server)
+        _echo_session(master, time_mapped=False)
+        times = [master.step(_inputs(0.1 * n))[6] for n in range(3)]
+        master.finish()
+        master.configure(_names(server.description, "input"), _names(server.description, "output"), (1, 250))
+        master.run()
+        mapped = master.step(_inputs(0.0, time_s=7.5))
+    assert times == [0 * 0.001, 1 * 0.001, 2 * 0.001]
+    assert mapped[6] == 7.5 and mapped[7] == 1.0  # a fresh slave for the second session
+
+
+def test_retransmitted_request_gets_the_same_response_and_is_not_executed_again(master_of):
+    with served(EchoSlave) as server:
+        master = master_of(server)
+        _echo_session(master)
+        master.send_inputs(_inputs(0.5, 0.0))
+        ack = master.request(dcp.DoStep, State.RUNNING, 1)
+        master.notified(State.COMPUTED)
+        master.send(master.last)  # the master did not see the ACK: it sends the same request again
+        assert master.receive() == ack
+        assert master.nothing_arrives()  # no second COMPUTED: not stepped again
+        master.ack(dcp.SendOutputs, State.COMPUTED)
+        outputs = np.frombuffer(master.receive().payload, "<f8")
+        master.notified(State.RUNNING)
+        assert server.counters["retransmissions"] == 1
+    assert outputs[7] == 1.0 and outputs[0] == 0.5
+
+
+def test_request_in_the_wrong_state_is_nacked(master_of):
+    with served(EchoSlave) as server:
+        master = master_of(server)
+        assert master.request(dcp.DoStep, State.ALIVE, 1) == \
+            dcp.Nack(master.seq, 1, ErrorCode.PDU_NOT_ALLOWED_IN_THIS_STATE, master.seq + 1)
+        master.ack(dcp.Register, State.ALIVE, master.uuid, dcp.OpMode.NRT)
+        assert master.request(dcp.Run, State.CONFIGURATION, 0).error_code == ErrorCode.PDU_NOT_ALLOWED_IN_THIS_STATE
+        assert master.request(dcp.Prepare, State.RUNNING).error_code == ErrorCode.INVALID_STATE_ID
+        # prepare before the inputs are configured: refused, the slave stays where it is
+        assert master.request(dcp.Prepare, State.CONFIGURATION).error_code == ErrorCode.INCOMPLETE_CONFIGURATION
+        assert master.request(dcp.ConfigInput, 1, 0, 999, dcp.DataType.FLOAT64).error_code == \
+            ErrorCode.INVALID_VALUE_REFERENCE
+        assert master.request(dcp.TargetNetworkInformation, 2, dcp.TransportProtocol.UDP_IPV4, 4000,
+                              "10.0.0.9").error_code == ErrorCode.INVALID_NETWORK_INFORMATION
+        assert master.request(dcp.InfState) == dcp.StateAck(master.seq, 1, State.CONFIGURATION)
+        assert server.state == State.CONFIGURATION
+
+
+def test_register_checks_uuid_and_operating_mode(master_of):
+    with served(EchoSlave) as server:
+        master = master_of(server)
+        assert master.request(dcp.Register, State.ALIVE, bytes(16), dcp.OpMode.NRT).error_code == \
+            ErrorCode.INVALID_UUID
+        assert master.request(dcp.Register, State.ALIVE, master.uuid, dcp.OpMode.SRT).error_code == \
+            ErrorCode.INVALID_OP_MODE
+        assert server.state == State.ALIVE
+
+
+def test_a_second_master_is_refused_while_one_is_registered(master_of):
+    with served(EchoSlave) as server:
+        first, second = master_of(server), master_of(server)
+        first.ack(dcp.Register, State.ALIVE, first.uuid, dcp.OpMode.NRT)
+        reply = second.request(dcp.Register, State.ALIVE, second.uuid, dcp.OpMode.NRT)
+        assert reply.error_code == ErrorCode.PDU_NOT_ALLOWED_IN_THIS_STATE
+        second.send_inputs(_inputs(9.0, 0.0))
+        first.ack(dcp.Deregister, State.CONFIGURATION)
+        second.ack(dcp.Register, State.ALIVE, second.uuid, dcp.OpMode.NRT)  # free again after deregister
+        assert server.counters["foreign"] == 2
+
+
+def test_data_sequence_ids_lost_duplicated_reordered_and_missing_inputs_counted(master_of):
+    with served(EchoSlave) as server:
+        master = master_of(server)
+        _echo_session(master)
+        for seq, x in ((0, 0.0), (1, 0.1), (3, 0.3), (2, 0.2), (2, 0.2), (3, 0.3), (1, 0.1)):
+            master.send_inputs(_inputs(x, 0.0), seq=seq)
+        master.ack(dcp.DoStep, State.RUNNING, 1)
+        master.notified(State.COMPUTED)
+        master.ack(dcp.SendOutputs, State.COMPUTED)
+        newest = np.frombuffer(master.receive().payload, "<f8")
+        master.notified(State.RUNNING)
+        master.ack(dcp.DoStep, State.RUNNING, 1)  # no new inputs: the last ones again, counted
+        master.notified(State.COMPUTED)
+        counters = dict(server.counters)
+    assert newest[0] == 0.3  # seq 3's, not the late seq 2's
+    assert (counters["lost"], counters["reordered"], counters["duplicated"]) == (1, 1, 3)
+    assert counters["data_in"] == 3 and counters["missing_inputs"] == 1
+
+
+def test_srt_steps_on_its_own_clock_and_sends_outputs_every_step(master_of):
+    period_s = 0.005
+    with served(EchoSlave, op_mode="SRT") as server:
+        master = master_of(server)
+        master.configure(_names(server.description, "input"), _names(server.description, "output"), (1, 200))
+        master.send_inputs(_inputs(0.7, 0.0))
+        assert master.request(dcp.DoStep, State.CONFIGURED, 1).error_code == ErrorCode.PDU_NOT_ALLOWED_IN_THIS_STATE
+        master.run()
+        received, window_s = [], 0.3
+        end = time.perf_counter() + window_s
+        while time.perf_counter() < end:
+            received.append(master.receive())
+        master.ack(dcp.Stop, State.RUNNING)
+        late = server.counters["late_slots"]
+    data = [d for d in received if isinstance(d, dcp.Data)]
+    outputs = np.array([np.frombuffer(d.payload, "<f8") for d in data])
+    slots = np.round(outputs[:, 6] / period_s)
+    expected = window_s / period_s
+    assert 0.3 * expected <= len(data) <= 1.2 * expected + 2
+    assert [d.seq for d in data] == list(range(data[0].seq, data[0].seq + len(data)))
+    assert np.array_equal(outputs[:, 6], slots * period_s)  # each step at the time of an integer slot
+    assert np.all(np.diff(slots) >= 1) and slots[-1] - slots[0] == len(data) - 1 + late  # in order, none twice
+    assert np.all(outputs[:, 0] == 0.7)  # the latest inputs
+
+
+def _fuzz_datagrams(seed: int):
+    """Random bytes, valid PDUs truncated or lengthened, datagrams over maxPduSize (512 here), valid PDUs for
+    another receiver; none of them a valid request to this slave."""
+    rng = random.Random(seed)
+    valid = [dcp.encode(p) for p in (
+        dcp.Register(1, 1, State.ALIVE, bytes(16), dcp.OpMode.NRT), dcp.DoStep(2, 1, State.RUNNING, 1),
+        dcp.ConfigInput(3, 1, 1, 0, 2, dcp.DataType.FLOAT64), dcp.TimeRes(4, 1, 1, 1000),
+        dcp.Stop(5, 1, State.RUNNING), dcp.InfState(8, 1), dcp.Run(9, 1, State.SYNCHRONIZED, 0),
+        dcp.TargetNetworkInformation(6, 1, 2, dcp.TransportProtocol.UDP_IPV4, 5000, "127.0.0.1"),
+        dcp.Data(7, 1, bytes(8 * 20)))]
+    makers = (lambda pdu: rng.randbytes(rng.randrange(64)),
+              lambda pdu: pdu[:rng.randrange(len(pdu))],
+              lambda pdu: pdu + rng.randbytes(rng.randrange(1, 9)),
+              lambda pdu: pdu[:1] + rng.randbytes(rng.randrange(520, 1400)),
+              lambda pdu: pdu[:3] + bytes([2]) + pdu[4:] if pdu[0] != dcp.PduType.DAT_INPUT_OUTPUT else pdu[:-1])
+    while True:
+        yield rng, rng.choice(makers)(rng.choice(valid))
+
+
+def test_fuzz_in_every_state_nack_or_drop_counters_add_up_and_a_valid_session_follows(master_of):
+    description = dataclasses.replace(_description(EchoSlave()), max_pdu_size=512)
+    server = DcpSlaveServer(EchoSlave, WHEEL, SOIL, description)
+    thread = threading.Thread(target=server.serve_forever, args=(0.01,), daemon=True)
+    thread.start()
+    master, stranger = master_of(server), master_of(server)
+    datagrams, sent, replies = _fuzz_datagrams(12), [0], []
+
+    def fuzz(n=375):
+        state = server.state
+        for _ in range(n // 25):  # in batches the socket buffer holds
+            for _ in range(25):
+                rng, datagram = next(datagrams)
+                (master if rng.random() < 0.7 else stranger).send(datagram)
+            sent[0] += 25
+            replies.extend(master.replies_until_in_step())
+            replies.extend(stranger.drain())  # the server answers in order: the stranger's replies are out
+        assert server.state == state
+
+    inputs, outputs = _names(description, "input"), _names(description, "output")
+    try:
+        fuzz()
+        master.ack(dcp.Register, State.ALIVE, master.uuid, dcp.OpMode.NRT)
+        fuzz()
+        master.ack(dcp.TimeRes, 1, 1000)
+        master.ack(dcp.Steps, 2, 1)
+        for pos, name in enumerate(inputs):
+            master.ack(dcp.ConfigInput, 1, pos, master.vr[name], dcp.DataType.FLOAT64)
+        for pos, name in enumerate(outputs):
+            master.ack(dcp.ConfigOutput, 2, pos, master.vr[name])
+        master.ack(dcp.Prepare, State.CONFIGURATION)
+        master.notified(State.PREPARED)
+        fuzz()
+        master.ack(dcp.Configure, State.PREPARED)
+        master.notified(State.CONFIGURED)
+        fuzz()
+        master.ack(dcp.Run, State.CONFIGURED, 0)
+        master.notified(State.SYNCHRONIZED)
+        fuzz()
+        master.ack(dcp.Run, State.SYNCHRONIZED, 0)
+        fuzz()
+        master.send_inputs(_inputs(0.5, 0.0))
+        master.ack(dcp.DoStep, State.RUNNING, 1)
+        master.notified(State.COMPUTED)
+        fuzz()
+        master.finish_from(State.COMPUTED)
+        fuzz()
+        master.ack(dcp.Deregister, State.STOPPED)
+        assert sent[0] == 3000
+        counters, sent_by_both = dict(server.counters), master.sent + stranger.sent
+        nacks = [r for r in replies if isinstance(r, dcp.Nack)]
+        # a valid session after it all
+        master.data_seq = 0
+        _echo_session(master)
+        after = master.step(_inputs(0.25, 1.0))
+        master.finish()
+    finally:
+        server.stop.set()
+        thread.join(5)
+        server.close()
+    assert counters["datagrams"] == sum(counters[k] for k in OUTCOMES) == sent_by_both
+    assert counters["malformed"] > 1000 and counters["oversized"] > 400 and counters["unexpected"] > 400
+    assert all(isinstance(r, (dcp.Nack, dcp.StateAck, dcp.ErrorAck)) for r in replies)
+    assert len(nacks) == counters["nacks"] > 500  # the registered master's malformed requests
+    assert after[0] == 0.25 and after[6] == 1.0
+
+
+def test_non_loopback_bind_needs_an_allow_list_and_other_addresses_are_dropped(master_of):
+    with pytest.raises(ConfigError, match="^host: serving on 0.0.0.0 .*needs an allow-list"):
+        DcpSlaveServer(EchoSlave, WHEEL, SOIL, _description(EchoSlave()), host="0.0.0.0")
+    with served(EchoSlave, allow=["127.0.0.2"]) as server:
+        refused, allowed = master_of(server), master_of(server, host="127.0.0.2")
+        refused.send(dcp.encode(dcp.Register(1, 1, State.ALIVE, refused.uuid, dcp.OpMode.NRT)))
+        assert refused.nothing_arrives()
+        allowed.ack(dcp.Register, State.ALIVE, allowed.uuid, dcp.OpMode.NRT)
+        assert server.counters["forbidden"] == 1
+
+
+def test_a_deforming_slave_is_refused_in_one_line():
+    with pytest.raises(ConfigError) as refused:
+        DcpSlaveServer(ScmSlave, WHEEL, SOIL, _description(EchoSlave()))
+    assert "\n" not in str(refused.value) and "needs the shared terrain" in str(refused.value)
