@@ -18,9 +18,10 @@ from cosim.slave import ContactSlave, SlaveProxy
 from cosim.terrain import flat_terrain
 from contact_slaves.penalty import PenaltySlave
 from cosim_app.config import parse_scenario
+from cosim_app.rig import assemble_rig_point, load_rig, parse_rig, rig_points
 from cosim_app.scenario import build_terrain, run_scenario
 
-from conftest import example
+from conftest import EXAMPLES, example
 from mock_master import KinematicMaster
 from test_realtime import TwoPhaseSlave
 
@@ -262,3 +263,14 @@ def test_a_local_primary_in_a_realtime_run_is_stepped_as_in_the_plain_run():
     for n, applied in enumerate(master.applied):
         np.testing.assert_array_equal(applied["w"], _expected_wrench(n, fallback=False))
     assert not slave.active and all(d[2] == 0.0 for d in diagnostics)
+
+
+def test_a_rig_tier_takes_on_failure_too():
+    data = copy.deepcopy(load_rig(EXAMPLES / "rig" / "lunar_scm_vs_bekker.yaml").source)
+    data["rig"]["tiers"]["bekker"] = {"type": "bekker", "on_failure": {"fallback": "rigid"}}
+    rig = parse_rig(data, EXAMPLES / "rig")
+    parts = assemble_rig_point(rig, next(p for p in rig_points(rig) if p.tier == "bekker"))[0]
+    [proxy] = parts.slaves
+    assert isinstance(proxy.slave, FallbackSlave) and proxy.slave.tier_name == "rigid"
+    assert proxy.diagnostic_names[-1] == "fallback_active"
+
