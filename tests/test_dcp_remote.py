@@ -8,6 +8,10 @@ from __future__ import annotations
 import copy
 import dataclasses
 import json
+import os
+import signal
+import subprocess
+import sys
 import threading
 import time
 import uuid
@@ -20,7 +24,7 @@ import pytest
 
 from contact_slaves.bekker import BekkerSlave
 from cosim.contract import ContactPlane, StepInput, WheelState
-from cosim.dcp.description import canonical_description, write_slave_description
+from cosim.dcp.description import canonical_description, read_slave_description, write_slave_description
 from cosim.dcp.pdu import PduType, encode, SourceNetworkInformation, decode
 from cosim.dcp.remote import DataSequence, DcpSlave, time_resolution
 from cosim.dcp.server import DcpSlaveServer
@@ -102,6 +106,82 @@ def test_nrt_remote_front_wheel_gives_the_in_process_results_bit_for_bit(in_proc
     assert server.counters["data_in"] == server.counters["data_out"] == steps
     assert server.counters["lost"] == server.counters["missing_inputs"] == server.counters["nacks"] == 0
     assert server.state.name == "ALIVE"  # stopped and deregistered at the end
+
+
+@contextmanager
+def cosim_serve(tmp_path, wheel):
+    """``cosim serve`` in a subprocess on a free loopback port: the process and the description it wrote."""
+    slave_yaml = tmp_path / "front_wheel.yaml"
+    slave_yaml.write_text(json.dumps({  # JSON is YAML
+        "wheel": {"radius_m": wheel.radius_m, "width_m": wheel.width_m, "mass_kg": wheel.mass_kg,
+                  "grouser_count": wheel.grouser_count, "grouser_height_m": wheel.grouser_height_m,
+                  "supported_mass_kg": wheel.supported_mass_kg},
+        "gravity_m_per_s2": wheel.gravity_m_per_s2, "soil": {"preset": "paper_table1"},
+        "contact": {"type": "bekker"}}))
+    description = tmp_path / "front_wheel.xml"
+    process = subprocess.Popen([sys.executable, "-m", "cosim_app.cli", "serve", str(slave_yaml), "--port", "0",
+                                "--description-out", str(description), "--quiet"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        first = process.stdout.readline()  # printed once the description is written
+        assert first.startswith("serving bekker"), first + process.stderr.read()
+        yield process, description
+    finally:
+        if process.poll() is None:
+            process.send_signal(signal.SIGCONT)
+            process.kill()
+        process.communicate(timeout=10)
+
+
+class AtStep:
+    """An observer doing ``action`` once, after step ``n``."""
+
+    def __init__(self, n, action):
+        self.n, self.action = n, action
+
+    def on_step(self, n, t_s, states, results, master):
+        if n == self.n:
+            self.action()
+
+    def close(self, error):
+        pass
+
+
+def test_nrt_remote_front_wheel_served_by_cosim_serve_gives_the_in_process_results(in_process, tmp_path):
+    data, local = in_process
+    wheel, soil = front_wheel_and_soil(data)
+    with cosim_serve(tmp_path, wheel) as (process, description):
+        remote, summary = run(remote_front(data, description), tmp_path / "remote")
+    assert summary["status"] == "ok", summary["error"]
+    assert remote.shape == local.shape and np.array_equal(remote.to_numpy(), local.to_numpy(), equal_nan=True)
+    figures = summary["wheels"]["front"]["remote"]
+    assert figures["op_mode"] == "NRT" and figures["address"].startswith("127.0.0.1:")
+    assert (figures["lost"], figures["duplicated"], figures["reordered"], figures["missing_outputs"]) == (0, 0, 0, 0)
+
+
+@pytest.mark.parametrize("fault", ["killed", "hung"])
+def test_a_killed_or_hung_server_stops_the_run_naming_wheel_address_and_time_results_kept(fault, tmp_path):
+    data = rover()
+    wheel, soil = front_wheel_and_soil(data)
+    with cosim_serve(tmp_path, wheel) as (process, description):
+        def fail():
+            process.send_signal(signal.SIGKILL if fault == "killed" else signal.SIGSTOP)
+            if fault == "killed":
+                process.wait()
+        out = tmp_path / "run"
+        with pytest.raises(SlaveUnavailable):
+            run(remote_front(data, description, timeout_s=0.5), out, observers=[AtStep(300, fail)])
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "failed"
+    error = summary["error"]
+    port = read_slave_description(description).control_port
+    assert error.startswith(f"remote slave of wheel 'front' at 127.0.0.1:{port}: ") and "\n" not in error
+    if fault == "killed":
+        assert "connection refused" in error and error.endswith("at t=0.301 s")
+    else:
+        assert error.endswith("no answer to STC_do_step within 0.5 s at t=0.301 s")
+    rows = pd.read_csv(out / "timeseries.csv")
+    assert rows["time_s"].iloc[-1] == pytest.approx(0.3)  # every 10th step recorded up to the failure
 
 
 # -- one wheel driven directly: the served tier's own step as the reference ------------------------------------

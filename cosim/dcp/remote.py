@@ -382,6 +382,7 @@ class DcpSlave(ContactSlave):
     def __init__(self, config: DcpConfig):
         self.config = config
         self.info = mapping_slave_info(config.mapping, "DCP slave", "dcp")
+        self.address, self.timeout_s = config.address, config.timeout_s  # named by real-time runs and fallbacks
         self.session: DcpSession | None = None
         self.running = self.ended = False
         self._expected_seq = _SEQ_MASK  # NRT: the seq of this step's outputs (the slave numbers them 0, 1, ..)
