@@ -1,5 +1,6 @@
-"""Command line: ``cosim run SCENARIO.yaml [--out DIR]``, ``cosim rig RIG.yaml [--out DIR]`` and
-``cosim validate FILE.yaml`` (a rover scenario, a rig or an experiment file).
+"""Command line: ``cosim run SCENARIO.yaml [--out DIR]``, ``cosim rig RIG.yaml [--out DIR]``,
+``cosim serve SLAVE.yaml [--port P]`` (a contact slave as a DCP slave, cosim_app.serve) and
+``cosim validate FILE.yaml`` (a rover scenario, a rig, an experiment or a DCP slave file).
 
 User errors (bad YAML, a wheel leaving the terrain, a slave failing) print one line and exit non-zero
 (2: bad input, 3: the run failed); results up to a failure stay on disk. SIGINT and SIGTERM stop a run at
@@ -228,6 +229,10 @@ def _read_scenario(path, data):
         raise ConfigError("rig", f"a single-wheel rig file: run it with `cosim rig {path}`")
     if is_experiment_data(data):
         raise ConfigError("setups", f"an experiment file: run it with `cosim experiment {path}`")
+    from .serve import is_serve_data
+
+    if is_serve_data(data):
+        raise ConfigError("contact", f"a DCP slave file: serve it with `cosim serve {path}`")
     path = Path(path)
     return parse_scenario(data, path.parent, path.stem)
 
@@ -242,6 +247,10 @@ def _validate(args) -> int:
             return _validate_rig(args.scenario, data)
         if is_experiment_data(data):
             return _validate_experiment(args.scenario, data)
+        from .serve import is_serve_data
+
+        if is_serve_data(data):
+            return _validate_serve(args.scenario, data)
         scenario = _read_scenario(args.scenario, data)
         from .scenario import build_terrain, check_start_on_terrain
 
@@ -268,6 +277,27 @@ def _run(args) -> int:
     except CosimError as exc:
         return _report(args.scenario, exc, out_dir)
     _print_summary(summary, out_dir)
+    return 0
+
+
+def _serve(args) -> int:
+    from .serve import serve
+
+    try:
+        return serve(args)
+    except CosimError as exc:
+        return _report(args.slave, exc)
+
+
+def _validate_serve(path, data) -> int:
+    import dataclasses
+
+    from .serve import build_server, parse_serve
+
+    spec = parse_serve(data, Path(path))
+    build_server(dataclasses.replace(spec, port=0)).close()  # the slave made and checked as `cosim serve` would
+    print(f"{path}: ok (DCP slave: {spec.contact.type} for wheel radius {spec.wheel.radius_m:g} m, width "
+          f"{spec.wheel.width_m:g} m, {spec.op_mode}; serve it with `cosim serve {path}`)")
     return 0
 
 
@@ -325,12 +355,29 @@ def _parser() -> argparse.ArgumentParser:
     export.add_argument("--out", default="fmus/build", help="output directory (default: fmus/build)")
     info = commands.add_parser("info", help="show an FMU's interface: FMI version, capabilities, variables")
     info.add_argument("fmu")
+    _add_serve_command(commands)
     return parser
+
+
+def _add_serve_command(commands) -> None:
+    serve = commands.add_parser("serve", help="serve one contact slave (a tier or an FMU) as a DCP slave over UDP "
+                                              "and write its dcpSlaveDescription.xml")
+    serve.add_argument("slave", help="SLAVE.yaml: wheel, soil, contact (and dcp: name, host, port, op_mode)")
+    serve.add_argument("--host", help="address to bind (default: dcp.host or 127.0.0.1; another needs --allow)")
+    serve.add_argument("--port", type=int, help="UDP port (default: dcp.port or 0, a free one)")
+    serve.add_argument("--op-mode", choices=("NRT", "SRT"), help="NRT lockstep or SRT on the slave's own clock "
+                                                                 "(default: dcp.op_mode or NRT)")
+    serve.add_argument("--allow", nargs="+", default=[], metavar="IP",
+                       help="master addresses served (required for a non-loopback --host)")
+    serve.add_argument("--description-out", metavar="PATH",
+                       help="where to write the description (default: <SLAVE>.dcpSlaveDescription.xml beside it)")
+    serve.add_argument("--quiet", action="store_true", help="no session log lines")
 
 
 # one function per command; each returns the exit code
 COMMANDS = {"run": _run, "validate": _validate, "plot": _plot, "rig": _rig, "validation": _validation,
-            "experiment": _experiment, "build-fmus": _build_fmus, "export-fmu": _export_fmu, "info": _info}
+            "experiment": _experiment, "build-fmus": _build_fmus, "export-fmu": _export_fmu, "info": _info,
+            "serve": _serve}
 
 
 # the commands that run simulations: SIGINT/SIGTERM stop them at the next step (cosim.interrupt)

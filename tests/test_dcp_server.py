@@ -466,3 +466,65 @@ def test_a_deforming_slave_is_refused_in_one_line():
     with pytest.raises(ConfigError) as refused:
         DcpSlaveServer(ScmSlave, WHEEL, SOIL, _description(EchoSlave()))
     assert "\n" not in str(refused.value) and "needs the shared terrain" in str(refused.value)
+
+
+# -- cosim serve ------------------------------------------------------------------------------------------
+def _serve_command(*args):
+    return [sys.executable, "-m", "cosim_app.cli", "serve", *map(str, args)]
+
+
+def _first_lines(process, n, timeout_s=60.0) -> list[str]:
+    """The process's first ``n`` stdout lines (it warms the slave up first)."""
+    lines = []
+    reader = threading.Thread(target=lambda: lines.extend(process.stdout.readline() for _ in range(n)), daemon=True)
+    reader.start()
+    reader.join(timeout_s)
+    assert len(lines) == n, f"cosim serve printed {lines}"
+    return lines
+
+
+def test_cosim_serve_writes_the_description_with_the_bound_port_answers_and_exits_0_on_sigterm(tmp_path):
+    slave_yaml = tmp_path / "wheel.yaml"
+    slave_yaml.write_text((ROOT / "examples" / "hil" / "bekker_wheel.yaml").read_text())
+    process = subprocess.Popen(_serve_command(slave_yaml, "--port", 0, "--quiet"), cwd=ROOT, text=True,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        first, _, snippet = _first_lines(process, 3)
+        path = tmp_path / "wheel.dcpSlaveDescription.xml"
+        description = read_slave_description(path)
+        assert first.startswith("serving bekker for wheel radius 0.125 m") and str(path) in first
+        assert first.rstrip().endswith(f"on 127.0.0.1:{description.control_port} (NRT); description: {path}")
+        assert description.control_port not in (0, 55101)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as master:
+            master.settimeout(5.0)
+            master.sendto(dcp.encode(dcp.Register(1, 1, State.ALIVE, uuid.UUID(description.uuid).bytes,
+                                                  dcp.OpMode.NRT)), ("127.0.0.1", description.control_port))
+            assert dcp.decode(master.recv(100)) == dcp.Ack(1, 1)
+        process.send_signal(signal.SIGTERM)
+        out, err = process.communicate(timeout=30)
+    finally:
+        process.kill()
+    assert process.returncode == 0, err
+    assert snippet.strip() == f"contact: {{type: dcp, description: {path}, address: 127.0.0.1:{description.control_port}}}"
+    assert out.strip() == "stopped by SIGTERM; datagrams 1, requests 1"
+
+
+def test_cosim_serve_refuses_a_deforming_tier_with_exit_2_and_one_line(tmp_path):
+    slave_yaml = tmp_path / "scm_wheel.yaml"
+    slave_yaml.write_text("wheel: {radius_m: 0.125, width_m: 0.125}\nsoil: {preset: paper_table1}\n"
+                          "contact: {type: scm}\n")
+    done = subprocess.run(_serve_command(slave_yaml), cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2
+    assert done.stderr.count("\n") == 1 and "contact.type: 'scm' deforms the terrain" in done.stderr
+    assert not (tmp_path / "scm_wheel.dcpSlaveDescription.xml").exists()
+
+
+def test_serve_file_errors_name_the_key_path(tmp_path):
+    from cosim_app.serve import parse_serve
+
+    data = {"wheel": {"radius_m": -1.0}, "soil": {}, "contact": {"type": "bekker"}}
+    with pytest.raises(ConfigError, match=r"^wheel\.radius_m: must be > 0"):
+        parse_serve(data, tmp_path / "w.yaml")
+    data = {"wheel": {}, "contact": {"type": "bekker"}, "dcp": {"op_mode": "HRT"}}
+    with pytest.raises(ConfigError, match=r"^dcp\.op_mode: unknown value 'HRT'"):
+        parse_serve(data, tmp_path / "w.yaml")

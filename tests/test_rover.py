@@ -142,6 +142,8 @@ def test_every_example_validates():
     from cosim_app.config import parse_scenario
     from cosim_app.rig import check_rig_on_terrain, load_rig
     from cosim_app.scenario import build_terrain
+    from cosim_app.config import load_yaml
+    from cosim_app.serve import is_serve_data, load_serve
 
     files = sorted(EXAMPLES.rglob("*.yaml"))
     assert len(files) >= 4
@@ -153,6 +155,8 @@ def test_every_example_validates():
         elif path.parent.name == "rig":  # rig files: every run must also stay on the terrain
             rig = load_rig(path)
             check_rig_on_terrain(rig, build_terrain(rig.terrain))
+        elif is_serve_data(load_yaml(path)):  # a slave served over DCP (cosim serve)
+            load_serve(path)
         else:
             load_scenario(path)
 

@@ -298,11 +298,13 @@ class DcpSlaveServer:
             raise _Refused(ErrorCode.INVALID_MAJOR_VERSION)
         self._master, self.state, self._error = address, State.CONFIGURATION, ErrorCode.NONE
         self._clear_configuration()
+        log.info("master %s:%d registered", *address)
         return self._ack(request), None
 
     def _deregister(self, request, address):
         self._end_slave()
         self._master, self.state = None, State.ALIVE
+        log.info("master %s:%d deregistered", *address)
         return self._ack(request), None
 
     def _prepare(self, request, address):
