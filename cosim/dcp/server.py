@@ -37,6 +37,7 @@ import ipaddress
 import logging
 import select
 import socket
+import struct
 import threading
 import time
 import uuid
@@ -69,6 +70,23 @@ _STOPPABLE = frozenset((State.PREPARED, State.CONFIGURED, State.INITIALIZED, Sta
                         State.COMPUTED))
 _CONFIGURATION = frozenset((State.CONFIGURATION,))
 _NTF = {state: dcp.encode(dcp.StateChanged(SLAVE_ID, state)) for state in State}
+# the two requests of every NRT step, read without a dataclass (the layouts of cosim.dcp.pdu; the session tests
+# send them encoded by it), and the ACK they get
+_DO_STEP, _SEND_OUTPUTS, _ACK = struct.Struct("<BHBBI"), struct.Struct("<BHBB"), struct.Struct("<BBH")
+
+
+class _StepRequest:
+    """STC_do_step / STC_send_outputs as read on the hot path: one reused object each, fields set in place."""
+
+    __slots__ = ("seq", "receiver", "state", "steps")
+
+
+class _DoStep(_StepRequest):
+    __slots__ = ()
+
+
+class _SendOutputs(_StepRequest):
+    __slots__ = ()
 
 
 class _Refused(Exception):
@@ -107,6 +125,7 @@ class DcpSlaveServer:
         self._view = memoryview(self._buffer)
         self._make_step_input()
         self._handlers = self._handler_table()
+        self._do_step_request, self._send_outputs_request = _DoStep(), _SendOutputs()
         self._master = self._slave = self._clock = None
         self._last_address = self._last_seq = self._last_response = None
         self.state = State.ALIVE
@@ -156,7 +175,7 @@ class DcpSlaveServer:
                                   int.from_bytes(self._buffer[1:3], "little") if size >= 3 else None, address)
         elif size and self._buffer[0] == PduType.DAT_INPUT_OUTPUT:
             self._on_data(size, address)
-        else:
+        elif not self._on_step_request(size, address):
             self._on_request(self._view[:size], address)
 
     # -- data -----------------------------------------------------------------------------------------------
@@ -201,6 +220,20 @@ class DcpSlaveServer:
         return False
 
     # -- requests -------------------------------------------------------------------------------------------
+    def _on_step_request(self, size: int, address) -> bool:
+        """An STC_do_step or STC_send_outputs of exactly its length: handled as any request (False: not one)."""
+        kind = self._buffer[0]
+        if kind == PduType.STC_DO_STEP and size == _DO_STEP.size:
+            request = self._do_step_request
+            _, request.seq, request.receiver, request.state, request.steps = _DO_STEP.unpack_from(self._buffer)
+        elif kind == PduType.STC_SEND_OUTPUTS and size == _SEND_OUTPUTS.size:
+            request = self._send_outputs_request
+            _, request.seq, request.receiver, request.state = _SEND_OUTPUTS.unpack_from(self._buffer)
+        else:
+            return False
+        self._dispatch(request, self._handlers[type(request)], address)
+        return True
+
     def _on_request(self, datagram, address) -> None:
         try:
             request = dcp.decode(datagram)
@@ -208,7 +241,9 @@ class DcpSlaveServer:
             self.counters["malformed"] += 1
             self._nack_unreadable(exc.code, exc.type_id, exc.seq, address)
             return
-        entry = self._handlers.get(type(request))
+        self._dispatch(request, self._handlers.get(type(request)), address)
+
+    def _dispatch(self, request, entry, address) -> None:
         if entry is None or request.receiver != SLAVE_ID:  # a response, a notification, another slave's PDU
             self.counters["unexpected"] += 1
         elif address == self._last_address and request.seq == self._last_seq:
@@ -252,8 +287,9 @@ class DcpSlaveServer:
         if seq is not None and type_id is not None and type_id < PduType.RSP_ACK and address == self._master:
             self._send_nack(seq, code, address)
 
-    def _ack(self, request) -> bytes:
-        return dcp.encode(dcp.Ack(request.seq, SLAVE_ID))
+    @staticmethod
+    def _ack(request) -> bytes:
+        return _ACK.pack(PduType.RSP_ACK, SLAVE_ID, request.seq)
 
     def _enter(self, state: State) -> None:
         """A transition the slave makes itself: notified to the master."""
@@ -271,8 +307,8 @@ class DcpSlaveServer:
             dcp.Configure: (self._configure, {S.PREPARED}),
             dcp.Initialize: (self._initialize, {S.CONFIGURED}),
             dcp.Run: (self._run, {S.CONFIGURED, S.SYNCHRONIZED}),
-            dcp.DoStep: (self._do_step, stepping),
-            dcp.SendOutputs: (self._send_outputs, {S.INITIALIZED, S.COMPUTED}),
+            _DoStep: (self._do_step, stepping),
+            _SendOutputs: (self._send_outputs, {S.INITIALIZED, S.COMPUTED}),
             dcp.Stop: (self._stop, _STOPPABLE),
             dcp.Reset: (self._reset, {S.STOPPED, S.ERROR_RESOLVED}),
             dcp.TimeRes: (self._time_res, _CONFIGURATION),
