@@ -42,6 +42,7 @@ import dataclasses
 import json
 import math
 import os
+import resource
 import signal
 import socket
 import statistics
@@ -68,6 +69,7 @@ from cosim.slave import SlaveProxy  # noqa: E402
 from cosim_app.config import parse_scenario  # noqa: E402
 from cosim_app.overrides import apply_overrides  # noqa: E402
 from cosim_app.registry import make_slave  # noqa: E402
+import cosim_app.scenario as scenario_module  # noqa: E402
 from cosim_app.scenario import build_master, build_terrain, run_scenario  # noqa: E402
 from cosim_app.serve import build_server, load_serve, write_description  # noqa: E402
 
@@ -180,11 +182,23 @@ def served_thread(op_mode: str, tmp: Path):
 
 def process_cpu_s(pid: int) -> float | None:
     """utime + stime of a process (Linux /proc; None elsewhere)."""
+    times = process_user_system_s(pid)
+    return None if times is None else sum(times)
+
+
+def process_user_system_s(pid: int) -> tuple[float, float] | None:
+    """(utime, stime) of a process in seconds (Linux /proc, 10 ms ticks; None elsewhere)."""
     try:
         fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
     except OSError:
         return None
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # fields 14, 15 of stat(5)
+    tick_s = 1.0 / os.sysconf("SC_CLK_TCK")
+    return int(fields[11]) * tick_s, int(fields[12]) * tick_s  # fields 14, 15 of proc_pid_stat(5)
+
+
+def own_user_system_s() -> tuple[float, float]:
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime, usage.ru_stime
 
 
 # -- 1. round trip per step ------------------------------------------------------------------------------------
@@ -318,15 +332,15 @@ def udp_pair(sock, datagram, buffer) -> None:
 
 
 def round_trip_slaves(data: dict, stack: contextlib.ExitStack, tmp: Path) -> dict:
-    """The remote (process, thread) and the in-process front-wheel slaves, set up and started; ended with
-    ``stack``."""
+    """The two NRT servers (process, thread) and the remote (through each) and in-process front-wheel slaves,
+    set up and started; all ended with ``stack``."""
     servers = (stack.enter_context(served_process("NRT", tmp)), stack.enter_context(served_thread("NRT", tmp)))
     slaves = {name: started_slave(remote_front(data, served.description))
               for name, served in zip(ROUND_TRIP_CASES[:2], servers)}
     slaves[ROUND_TRIP_CASES[3]] = started_slave(data)
     for slave in slaves.values():
         stack.callback(slave.end)
-    return slaves
+    return servers, slaves
 
 
 def round_trip_calls(data: dict, slaves: dict, stack: contextlib.ExitStack) -> dict:
@@ -342,13 +356,25 @@ def round_trip_calls(data: dict, slaves: dict, stack: contextlib.ExitStack) -> d
             ROUND_TRIP_CASES[4]: lambda step: proxy.do_step(step.t_s, step.step_s, step.state)}
 
 
-def step_figures(seconds: np.ndarray) -> dict:
+def timed_pass(call, steps, server_pid: int | None) -> dict:
+    """Median, p99 and max of the calls' wall time, and the mean user and system CPU per step of this process
+    and (if given) of the server process over the pass, us."""
+    own0, server0 = own_user_system_s(), process_user_system_s(server_pid) if server_pid else None
+    seconds = timed_calls(call, steps)
+    own1, server1 = own_user_system_s(), process_user_system_s(server_pid) if server_pid else None
     p50, p99 = np.percentile(seconds, (50.0, 99.0)) * 1e6
-    return {"median_us": float(p50), "p99_us": float(p99), "max_us": float(seconds.max() * 1e6)}
+    per_step = 1e6 / len(steps)
+    figures = {"median_us": float(p50), "p99_us": float(p99), "max_us": float(seconds.max() * 1e6),
+               "user_us": (own1[0] - own0[0]) * per_step, "system_us": (own1[1] - own0[1]) * per_step,
+               "server_user_us": None, "server_system_us": None}
+    if server0 is not None and server1 is not None:
+        figures["server_user_us"] = (server1[0] - server0[0]) * per_step
+        figures["server_system_us"] = (server1[1] - server0[1]) * per_step
+    return figures
 
 
 def median_of_passes(passes: list[dict]) -> dict:
-    return {key: statistics.median(p[key] for p in passes) for key in passes[0]}
+    return {key: None if passes[0][key] is None else statistics.median(p[key] for p in passes) for key in passes[0]}
 
 
 def round_trips(args, tmp: Path) -> dict:
@@ -357,18 +383,19 @@ def round_trips(args, tmp: Path) -> dict:
     steps = recorded_steps(data, args.steps + WARM_UP_STEPS, tmp / "recorded")
     warm, timed = steps[:WARM_UP_STEPS], steps[WARM_UP_STEPS:]
     with contextlib.ExitStack() as stack:
-        slaves = round_trip_slaves(data, stack, tmp)
+        servers, slaves = round_trip_slaves(data, stack, tmp)
         calls = round_trip_calls(data, slaves, stack)
         process_slave = slaves[ROUND_TRIP_CASES[0]]
         reference = step_results(slaves[ROUND_TRIP_CASES[3]], timed)
         identical = {name: bool(np.array_equal(step_results(slaves[name], timed), reference))
                      for name in ROUND_TRIP_CASES[:2]}
         sent, received = counted_datagrams(process_slave, timed)
+        server_pid = servers[0].pid
         passes = {name: [] for name in calls}
         for _ in range(args.repeats):  # interleaved: the machine's load hits every case alike
             for name, call in calls.items():
                 timed_calls(call, warm)
-                passes[name].append(step_figures(timed_calls(call, timed)))
+                passes[name].append(timed_pass(call, timed, server_pid if name == ROUND_TRIP_CASES[0] else None))
         figures = {name: {**median_of_passes(p), "passes": p} for name, p in passes.items()}
         remote_figures = process_slave.run_figures()
     median = figures[ROUND_TRIP_CASES[0]]["median_us"]
@@ -438,22 +465,55 @@ def rover_costs(args, tmp: Path) -> dict:
 
 
 # -- 3. soft real time ---------------------------------------------------------------------------------------
+SRT_PARTS = 10  # the lateness shown per tenth of the run: whether it drifts
+
+
+@contextlib.contextmanager
+def orchestrator_captured():
+    """The orchestrators run_scenario builds inside the block, in the list it yields (for their lateness)."""
+    built, plain = [], scenario_module.build_orchestrator
+
+    def capture(*args, **kwargs):
+        built.append(plain(*args, **kwargs))
+        return built[-1]
+
+    scenario_module.build_orchestrator = capture
+    try:
+        yield built
+    finally:
+        scenario_module.build_orchestrator = plain
+
+
+def lateness_profile(lateness_s: np.ndarray, parts: int = SRT_PARTS) -> list[dict]:
+    """Per consecutive part of the steps with a known lateness: its first step, lateness p50 and max (us) and
+    its deadline misses."""
+    known = lateness_s[~np.isnan(lateness_s)]
+    bounds = np.linspace(0, known.size, parts + 1).astype(int)
+    return [{"from_step": int(a), "p50_us": float(np.percentile(known[a:b], 50.0) * 1e6),
+             "max_us": float(known[a:b].max() * 1e6), "misses": int(np.count_nonzero(known[a:b] > 0.0))}
+            for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+
+
 def srt_run(args, tmp: Path) -> dict:
     data = rover_data(args.srt_time)
-    with served_process("SRT", tmp) as served:
-        run_data = realtime(remote_front(data, served.description, "SRT"), args.deadline_policy)
-        cpu0, wall0 = time.process_time(), time.perf_counter()
-        summary = run_scenario(parsed(run_data), tmp / "srt", progress=False)
-        cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0
+    with served_process("SRT", tmp) as served, orchestrator_captured() as built:
+        scenario = parsed(realtime(remote_front(data, served.description, "SRT"), args.deadline_policy))
+        watch = _Stopwatch(scenario.simulation.n_steps)
+        server0 = served.cpu_s()
+        summary = run_scenario(scenario, tmp / "srt", progress=False, extra_observers=(watch,))
+        server1 = served.cpu_s()
     figures = summary["realtime"] or {}
-    steps = figures.get("steps") or 0
-    misses = figures.get("deadline_misses")
+    steps, misses = figures.get("steps") or 0, figures.get("deadline_misses")
     share = misses / steps if steps and misses is not None else None
-    return {"simulated_s": args.srt_time, "terrain_x_range_m": run_data["terrain"]["x_range_m"],
+    simulated = summary["simulated_time_s"]
+    wall, cpu = watch.per_sim(scenario.simulation.communication_step_s) if len(watch.marks) == 2 else (None, None)
+    return {"simulated_s": args.srt_time, "terrain_x_range_m": list(scenario.terrain.x_range_m),
             "status": summary["status"], "error": summary["error"], "steps_done": summary["steps"],
-            "wall_s": wall, "master_cpu_s": cpu, "realtime": figures,
-            "remote": summary["wheels"]["front"].get("remote"), "motion": summary.get("motion"),
-            "deadline_miss_share": share,
+            "wall_per_sim": wall, "cpu_per_sim": cpu,
+            "server_cpu_per_sim": None if server0 is None or server1 is None or not simulated
+            else (server1 - server0) / simulated,
+            "realtime": figures, "lateness_profile": lateness_profile(built[0].lateness_s) if built else [],
+            "remote": summary["wheels"]["front"].get("remote"), "deadline_miss_share": share,
             "goal": {"miss_share_at_most": DEADLINE_MISS_GOAL, "measured": share,
                      "met": share is not None and share <= DEADLINE_MISS_GOAL and summary["status"] == "ok"}}
 
@@ -473,9 +533,14 @@ def print_machine(result: dict) -> None:
 def print_round_trips(r: dict) -> None:
     print(f"1. per step, {r['steps']} recorded front-wheel steps, median of {r['repeats']} interleaved passes "
           f"(per pass: median / p99 / max over the steps), us")
-    print(f"  {'case':<34}{'median':>9}{'p99':>9}{'max':>10}")
+    print(f"  {'case':<34}{'median':>9}{'p99':>9}{'max':>10}{'cpu user+sys':>16}{'server user+sys':>18}")
     for name, f in r["cases"].items():
-        print(f"  {name:<34}{f['median_us']:9.1f}{f['p99_us']:9.1f}{f['max_us']:10.1f}")
+        server = ("" if f["server_user_us"] is None
+                  else f"{f['server_user_us']:11.1f} +{f['server_system_us']:5.1f}")
+        print(f"  {name:<34}{f['median_us']:9.1f}{f['p99_us']:9.1f}{f['max_us']:10.1f}"
+              f"{f['user_us']:10.1f} +{f['system_us']:5.1f}{server}")
+    print("  cpu: this process's user + system CPU per step over a pass (getrusage; the server thread's included); "
+          "server: the server process's (/proc, 10 ms ticks)")
     d = r["datagrams_per_step"]
     print(f"  datagrams per remote NRT step (master's socket): {d['sent']:g} sent, {d['received']:g} received; "
           f"remote = in-process wrench and diagnostics bit for bit: "
@@ -513,11 +578,16 @@ def print_srt(r: dict) -> None:
               f"{f['lateness_max_s'] * 1e6:.1f} us (policy {f['deadline_policy']}, reply budget "
               f"{f['reply_budget_s'] * 1e3:g} ms)")
         print(f"  reply misses {f['reply_misses']}, held wrenches {f['held']}")
+        print("  lateness per tenth of the steps (from step: p50 / max us, misses): " + ", ".join(
+            f"{p['from_step']}: {p['p50_us']:.0f} / {p['max_us']:.0f}, {p['misses']}" for p in r["lateness_profile"]))
     remote = r["remote"]
     if remote:
         print(f"  outputs at the master: lost {remote['lost']}, duplicated {remote['duplicated']}, reordered "
               f"{remote['reordered']}, missing {remote['missing_outputs']}")
-    print(f"  wall {r['wall_s']:.1f} s, master process cpu {r['master_cpu_s']:.1f} s over the run")
+    if r["wall_per_sim"] is not None:
+        server = "n/a" if r["server_cpu_per_sim"] is None else f"{r['server_cpu_per_sim']:.3f}"
+        print(f"  steps 1..N-1: wall/sim {r['wall_per_sim']:.3f} (1 = real time), master cpu/sim "
+              f"{r['cpu_per_sim']:.3f}, server cpu/sim {server}")
     g = r["goal"]
     measured = "n/a" if g["measured"] is None else f"{g['measured'] * 100:.3f} %"
     print(f"  goal: deadline misses <= {g['miss_share_at_most'] * 100:g} % of steps: {measured}, {verdict(g['met'])}")
