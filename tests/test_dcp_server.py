@@ -528,3 +528,37 @@ def test_serve_file_errors_name_the_key_path(tmp_path):
     data = {"wheel": {}, "contact": {"type": "bekker"}, "dcp": {"op_mode": "HRT"}}
     with pytest.raises(ConfigError, match=r"^dcp\.op_mode: unknown value 'HRT'"):
         parse_serve(data, tmp_path / "w.yaml")
+
+
+def test_an_fmu_slave_is_served_and_steps_as_the_fmu_itself(master_of, tmp_path):
+    from conftest import build_example_fmus
+    from cosim_app.config import load_yaml
+    from cosim_app.registry import make_slave
+    from cosim_app.serve import build_server, parse_serve
+
+    build_example_fmus()
+    scenario = load_yaml(ROOT / "examples" / "fmu" / "penalty_fmu.yaml")
+    contact = scenario["rover"]["wheel_defaults"]["contact"]
+    contact["path"] = str(ROOT / "fmus" / "build" / "penalty_contact.fmu")
+    spec = parse_serve({"wheel": {"radius_m": 0.125, "width_m": 0.125, "supported_mass_kg": 25.0}, "gravity": "moon",
+                        "contact": contact, "dcp": {"name": "front"}}, tmp_path / "fmu_wheel.yaml")
+    own = make_slave(spec.contact)
+    own.setup(spec.wheel, spec.soil)
+    own.start(0.0)
+    result = own.do_step(StepInput(0.0, 0.001, WheelState.from_array("front", 0.0, STATE), ContactPlane(PLANE.copy())))
+    expected = np.concatenate((result.wrench.force_N, result.wrench.torque_Nm, result.diagnostics))
+    own.end()
+    server = build_server(spec)
+    thread = threading.Thread(target=server.serve_forever, args=(0.01,), daemon=True)
+    thread.start()
+    try:
+        master = master_of(server)
+        master.configure(_names(server.description, "input"), _names(server.description, "output"))
+        master.run()
+        outputs = master.step(np.concatenate(([0.0], STATE, PLANE)))
+        master.finish()
+    finally:
+        server.stop.set()
+        thread.join(5)
+        server.close()
+    assert expected[2] > 0 and outputs.tobytes() == expected.tobytes()
