@@ -25,8 +25,10 @@ from __future__ import annotations
 
 import argparse
 import collections
+import contextlib
 import dataclasses
 import logging
+import signal
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,7 +43,7 @@ from cosim.errors import ConfigError, CosimError
 from cosim.slave import ContactSlave
 from cosim_app.config import NON_NEGATIVE, SIGNED, _Section, load_yaml, read_dataclass
 from cosim_app.registry import make_slave
-from cosim_app.serve import _serve_until_signal, default_description_path, parse_serve, write_description
+from cosim_app.serve import default_description_path, parse_serve, write_description
 
 INPUT_TIME = Diagnostic("input_time_s", "s", "master time of the wheel state this sample was computed from")
 DELAY_COUNTERS = ("delayed", "max_queued")
@@ -231,21 +233,45 @@ def main(argv=None) -> int:
         spec, rig = load_rig(args.rig)
         spec = dataclasses.replace(spec, host=args.host or spec.host, port=spec.port if args.port is None else args.port)
         server = build_rig_server(spec, rig)
+        with _stopped_by_signal(server) as received:
+            try:
+                _announce(server, spec, rig, args.description_out or default_description_path(args.rig))
+                server.serve_forever()
+            finally:
+                server.close()
     except CosimError as exc:
         print(f"error: {args.rig}: {exc}", file=sys.stderr)
         return 2
-    try:
-        path = write_description(server, args.description_out or default_description_path(args.rig))
-        print(f"emulating a rig with {spec.contact.type} for wheel radius {spec.wheel.radius_m:g} m, width "
-              f"{spec.wheel.width_m:g} m on {server.address} (SRT; {rig.text()}); description: {path}")
-        print(f"a rover wheel uses it with:\n  contact: {{type: dcp, description: {path}, address: {server.address}, "
-              f"op_mode: SRT}}", flush=True)
-        received = _serve_until_signal(server)
-    finally:
-        server.close()
     figures = ", ".join(f"{k} {v}" for k, v in server.figures.items() if v)
-    print(f"stopped by {received}; {figures or 'nothing received'}", flush=True)
+    print(f"stopped by {received[0]}; {figures or 'nothing received'}", flush=True)
     return 0
+
+
+def _announce(server: RigServer, spec, rig: RigSettings, description_path) -> None:
+    """The description written (the port bound) and the lines saying how a rover wheel uses it."""
+    path = write_description(server, description_path)
+    print(f"emulating a rig with {spec.contact.type} for wheel radius {spec.wheel.radius_m:g} m, width "
+          f"{spec.wheel.width_m:g} m on {server.address} (SRT; {rig.text()}); description: {path}")
+    print(f"a rover wheel uses it with:\n  contact: {{type: dcp, description: {path}, address: {server.address}, "
+          f"op_mode: SRT}}", flush=True)
+
+
+@contextlib.contextmanager
+def _stopped_by_signal(server: RigServer):
+    """SIGINT and SIGTERM stop ``server`` (installed before the description announces it); yields the list that
+    gets the signal's name."""
+    received = []
+
+    def note(signum, frame):
+        received.append(signal.Signals(signum).name)
+        server.stop.set()
+
+    previous = {s: signal.signal(s, note) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield received
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 if __name__ == "__main__":
