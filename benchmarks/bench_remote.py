@@ -12,8 +12,10 @@ description it writes) and, for comparison, by a DcpSlaveServer on a thread of t
      * UDP floor: one datagram of the Data(inputs) size sent and the same bytes echoed back by a bare Python
        echo process (socket.send + recv_into): the least one request and its answer cost here;
      * in-process BekkerSlave.do_step and SlaveProxy.do_step (plane cut, step, checks) on the same steps;
-   the datagrams a step exchanges are counted (the master's socket, sent and received, over the timed steps of
-   one untimed pass) and the remote wrench and diagnostics compared with the in-process ones bit for bit.
+   with each pass's user and system CPU per step of this process (getrusage) and of the server process
+   (/proc/PID/stat, 10 ms ticks); the datagrams a step exchanges are counted (the master's socket, sent and
+   received, over one untimed pass) and the remote wrench and diagnostics compared with the in-process ones
+   bit for bit.
    The recorded steps: the front wheel's states of an in-process run (an observer copies them), the contact
    plane under each cut by a SlaveProxy on the scenario's terrain (the Bekker tier does not deform it).
    Goal: the process server's median <= ROUND_TRIP_GOAL_US.
@@ -28,7 +30,8 @@ description it writes) and, for comparison, by a DcpSlaveServer on a thread of t
    on its own clock); the terrain lengthened (``terrain.x_range_m``, as ``cosim run --set`` overrides it) to
    what the rover can cover at its wheels' no-slip speed in that time. From summary.json: deadline misses (% of
    steps; goal <= DEADLINE_MISS_GOAL), lateness p50/p99/max, reply misses and held wrenches, the master's
-   lost/duplicated/reordered outputs and missing outputs; the process's CPU over the run.
+   lost/duplicated/reordered outputs and missing outputs; the lateness per tenth of the steps (does it drift?)
+   from the orchestrator's lateness array; wall/sim, the master's and the server's cpu/sim over steps 1..N-1.
 The machine line and the load average at the start and the end come first; every verdict is this run's.
 Usage: python benchmarks/bench_remote.py [--steps N] [--repeats R] [--end-time S] [--srt-time S]
        [--deadline-policy P] [--json FILE]
