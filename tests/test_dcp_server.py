@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import os
 import random
 import signal
 import socket
@@ -21,7 +20,6 @@ import numpy as np
 import pytest
 
 from contact_slaves.bekker import BekkerParameters, BekkerSlave
-from contact_slaves.penalty import PenaltyParameters, PenaltySlave
 from contact_slaves.scm import ScmSlave
 from cosim.contract import (ContactPlane, Diagnostic, SlaveInfo, StepInput, StepResult, WheelSpec, WheelState,
                             Wrench)

@@ -27,7 +27,7 @@ last one).
 
 Security: binds 127.0.0.1 by default; another address needs an allow-list of master IPs. Every datagram is
 length- and type-checked (cosim.dcp.pdu) before use; a malformed request from the registered master gets a
-RSP_nack with the decoder's error code, anything else malformed, from a address not allowed or not a request
+RSP_nack with the decoder's error code, anything else malformed, from an address not allowed or not a request
 is dropped; all counted, nothing unpickled or evaluated.
 """
 from __future__ import annotations
