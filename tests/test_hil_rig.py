@@ -176,6 +176,20 @@ def test_rig_yaml_is_a_served_slave_plus_the_rig_settings(tmp_path):
         rig_emulator.load_rig(_rig_yaml(tmp_path, noise_N=1.0))
 
 
+def test_a_deforming_tier_or_a_bad_rig_key_is_one_line_and_exit_code_2(tmp_path, capsys):
+    data = load_yaml(HIL / "rig.yaml", "rig emulator")
+    data["contact"] = {"type": "scm"}
+    path = tmp_path / "scm_rig.yaml"
+    path.write_text(yaml.safe_dump(data))
+    assert rig_emulator.main([str(path)]) == 2
+    assert capsys.readouterr().err == (f"error: {path}: contact.type: 'scm' deforms the terrain: it cannot be served "
+                                       f"over DCP (it needs the shared terrain, which stays with the master); serve a "
+                                       f"single-point tier (bekker, penalty, rigid) or an FMU\n")
+    assert rig_emulator.main([str(_rig_yaml(tmp_path, latency=0.001))]) == 2
+    assert capsys.readouterr().err.startswith(f"error: {tmp_path / 'rig.yaml'}: rig.latency: unknown key; known keys "
+                                              f"here: clock_drift_ppm, force_noise_N, jitter_s, latency_s, seed")
+
+
 def test_the_description_states_the_rig_and_offers_srt_only(tmp_path):
     spec, rig = rig_emulator.load_rig(_rig_yaml(tmp_path))
     server = rig_emulator.build_rig_server(spec, rig)

@@ -1,6 +1,7 @@
 """Rig emulator: a separate process playing a single-wheel test rig with a force-torque sensor, as a DCP slave.
 
-    python examples/hil/rig_emulator.py examples/hil/rig.yaml [--port P] [--host 127.0.0.1] [--description-out PATH]
+    python examples/hil/rig_emulator.py examples/hil/rig.yaml [--port P] [--host 127.0.0.1 [--allow IP ..]]
+                                      [--description-out PATH]
 
 RIG.yaml is a slave file as ``cosim serve`` takes it (``wheel``, ``gravity``, ``soil``, ``contact``: the tier
 that plays the wheel on the soil, ``dcp``: name, host, port) plus what makes it a rig::
@@ -221,6 +222,8 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("rig", help="RIG.yaml: wheel, gravity, soil, contact, dcp (as cosim serve) and rig")
     parser.add_argument("--host", help="address to bind (default: dcp.host or 127.0.0.1)")
     parser.add_argument("--port", type=int, help="UDP port (default: dcp.port; 0: a free one)")
+    parser.add_argument("--allow", nargs="+", default=[], metavar="IP",
+                        help="master addresses served (required for a non-loopback --host)")
     parser.add_argument("--description-out", metavar="PATH",
                         help="where to write the description (default: <RIG>.dcpSlaveDescription.xml beside it)")
     return parser
@@ -232,7 +235,7 @@ def main(argv=None) -> int:
     try:
         spec, rig = load_rig(args.rig)
         spec = dataclasses.replace(spec, host=args.host or spec.host, port=spec.port if args.port is None else args.port)
-        server = build_rig_server(spec, rig)
+        server = build_rig_server(spec, rig, args.allow or None)
         with _stopped_by_signal(server) as received:
             try:
                 _announce(server, spec, rig, args.description_out or default_description_path(args.rig))
