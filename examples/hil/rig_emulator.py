@@ -37,14 +37,14 @@ from time import perf_counter
 
 import numpy as np
 
-from cosim.contract import WRENCH_SIZE, ContactPlane, Diagnostic, StepInput, StepResult, WheelState
+from cosim.contract import WRENCH_SIZE, Diagnostic, StepResult
 from cosim.dcp.description import canonical_description
 from cosim.dcp.server import DcpSlaveServer
 from cosim.errors import ConfigError, CosimError
 from cosim.slave import ContactSlave
 from cosim_app.config import NON_NEGATIVE, SIGNED, _Section, load_yaml, read_dataclass
 from cosim_app.registry import make_slave
-from cosim_app.serve import default_description_path, parse_serve, write_description
+from cosim_app.serve import default_description_path, parse_serve, warm_up, write_description
 
 INPUT_TIME = Diagnostic("input_time_s", "s", "master time of the wheel state this sample was computed from")
 DELAY_COUNTERS = ("delayed", "max_queued")
@@ -194,27 +194,13 @@ def build_rig_server(spec, rig: RigSettings, allow=None) -> RigServer:
     def make_wheel():
         return SensedWheel(make_slave(spec.contact), rig.force_noise_N, rig.torque_noise_Nm, rig.seed)
 
-    info = _warmed_up(make_wheel(), spec.wheel, spec.soil).info
+    warm_up(spec)  # the tier's kernels compile now, not in the master's first step (longer than its timeout)
+    info = make_wheel().info
     description = canonical_description(spec.name, spec.uuid, spec.host, spec.port, info.diagnostics,
                                         info.terrain == "plane", spec.wheel.radius_m, spec.wheel.width_m,
                                         op_modes=("SRT",))
     description = dataclasses.replace(description, description=f"{description.description}; {rig.text()}")
     return RigServer(make_wheel, spec.wheel, spec.soil, description, rig, spec.host, spec.port, allow)
-
-
-def _warmed_up(wheel: SensedWheel, spec, soil) -> SensedWheel:
-    """``wheel`` after one step at rest on level ground: the tier's kernels compile now, not in the master's
-    first step (which would wait for them longer than its timeout)."""
-    values = np.zeros(19)  # time, position, rotation, velocity, angular velocity
-    values[3] = spec.radius_m - 0.005  # 5 mm into the ground
-    values[[4, 8, 12]] = 1.0  # unrotated
-    state = WheelState(spec.wheel_id, 0.0, values[1:4], values[4:13].reshape(3, 3), values[13:16], values[16:19])
-    plane = ContactPlane(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 5.0]))
-    wheel.setup(spec, soil)
-    wheel.start(0.0)
-    wheel.do_step(StepInput(0.0, 1e-3, state, plane))
-    wheel.end()
-    return wheel
 
 
 def _parser() -> argparse.ArgumentParser:
