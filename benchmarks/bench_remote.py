@@ -129,6 +129,7 @@ class Served:
     description: Path
     pid: int | None = None  # the server process; None: a thread of this process
     counters: dict | None = None  # the thread server's own counters
+    last_words: str = ""  # what the server process printed last (its counters, once stopped)
 
     def cpu_s(self) -> float | None:
         return process_cpu_s(self.pid) if self.pid is not None else None
@@ -143,9 +144,10 @@ def served_process(op_mode: str, tmp: Path):
                op_mode, "--description-out", str(description), "--quiet"]
     with open(log, "w") as out:
         process = subprocess.Popen(command, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT)
+    served = Served(description, pid=process.pid)
     try:
         wait_for_description(process, log, description)
-        yield Served(description, pid=process.pid)
+        yield served
     finally:
         process.send_signal(signal.SIGTERM)
         try:
@@ -153,6 +155,7 @@ def served_process(op_mode: str, tmp: Path):
         except subprocess.TimeoutExpired:
             process.kill()
             process.wait()
+        served.last_words = (log.read_text().strip().splitlines() or [""])[-1]
 
 
 def wait_for_description(process: subprocess.Popen, log: Path, description: Path) -> None:
@@ -516,7 +519,8 @@ def srt_run(args, tmp: Path) -> dict:
             "server_cpu_per_sim": None if server0 is None or server1 is None or not simulated
             else (server1 - server0) / simulated,
             "realtime": figures, "lateness_profile": lateness_profile(built[0].lateness_s) if built else [],
-            "remote": summary["wheels"]["front"].get("remote"), "deadline_miss_share": share,
+            "remote": summary["wheels"]["front"].get("remote"), "server_said": served.last_words,
+            "deadline_miss_share": share,
             "goal": {"miss_share_at_most": DEADLINE_MISS_GOAL, "measured": share,
                      "met": share is not None and share <= DEADLINE_MISS_GOAL and summary["status"] == "ok"}}
 
@@ -587,6 +591,7 @@ def print_srt(r: dict) -> None:
     if remote:
         print(f"  outputs at the master: lost {remote['lost']}, duplicated {remote['duplicated']}, reordered "
               f"{remote['reordered']}, missing {remote['missing_outputs']}")
+    print(f"  the server, stopped: {r['server_said']}")
     if r["wall_per_sim"] is not None:
         server = "n/a" if r["server_cpu_per_sim"] is None else f"{r['server_cpu_per_sim']:.3f}"
         print(f"  steps 1..N-1: wall/sim {r['wall_per_sim']:.3f} (1 = real time), master cpu/sim "
