@@ -11,7 +11,9 @@ Session (design "Session protocol"; one connected UDP socket, slave id 1, data i
     setup:       STC_register(op mode, uuid)                               ALIVE -> CONFIGURATION
     first step:  CFG_time_res, CFG_steps, CFG_input*, CFG_output*, CFG_parameter*, network information,
                  STC_prepare (-> PREPARED), STC_configure (-> CONFIGURED), STC_run (-> SYNCHRONIZED), STC_run
-    NRT step n:  Data(1, n) ; STC_do_step (-> COMPUTED) ; STC_send_outputs -> Data(2, n) (-> RUNNING)
+    NRT step n:  Data(1, n), STC_do_step(s), STC_send_outputs(s + 1) sent back to back (pipelined); the slave
+                 answers ACK(s), NTF COMPUTED, ACK(s + 1), Data(2, n), NTF RUNNING; the master waits for
+                 Data(2, n) only, taking ACKs and NTFs as they come (one wake-up each way)
     SRT step n:  Data(1, n) ; the newest Data(2) the slave sent on its own clock
     end:         STC_stop (-> STOPPED), STC_deregister (best effort within timeout_s)
 
@@ -20,6 +22,14 @@ is re-sent (same seq) every ``retry_interval_s`` until its response comes or ``t
 :class:`SlaveUnavailable`; an ICMP port unreachable (the slave's process is gone) fails at once; a NACK is a
 SimulationError naming the request and the DCP error. Data PDUs' sequence ids count lost, duplicated and
 reordered outputs; a step without its output holds the last wrench and counts it (``missing_outputs``).
+
+An NRT step whose outputs have not come within ``retry_interval_s`` recovers by INF_state, every retry interval
+until ``timeout_s``: RUNNING with ACK(s + 1) seen = the output was lost (as when NTF RUNNING follows ACK(s + 1)
+without it); RUNNING without it = STC_do_step(s) and STC_send_outputs(s + 1) re-sent; COMPUTED = STC_send_outputs
+(s + 1) re-sent; any other state = SlaveUnavailable. The same seqs make this safe: the slave answers a request
+among its last acknowledged ones from the cache and executes nothing (cosim.dcp.server), while a NACKed one is
+executed when it comes again. A NACK PDU_NOT_ALLOWED_IN_THIS_STATE of the pipelined STC_send_outputs is expected
+(its STC_do_step was lost or came behind it); any other NACK of the step stays a SimulationError.
 """
 from __future__ import annotations
 
@@ -27,6 +37,7 @@ import array
 import ipaddress
 import logging
 import math
+import select
 import socket
 import struct
 from dataclasses import dataclass
@@ -187,7 +198,8 @@ _ACK, _NTF, _DAT = PduType.RSP_ACK.value, PduType.NTF_STATE_CHANGED.value, PduTy
 _ACK_PDU = struct.Struct("<BBH")  # type, sender, resp_seq
 _SEQ = struct.Struct("<H")
 _ACKED = object()  # the response of a request answered by RSP_ack
-_N_STATES = len(State)
+_STATES = tuple(State)  # by value, without the enum's lookup
+_RUNNING, _COMPUTED = State.RUNNING, State.COMPUTED
 
 
 class DcpSession:
@@ -203,6 +215,9 @@ class DcpSession:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.connect(self.address)  # binds the local address of the route to the slave; port 0 = free
         self.local = self.sock.getsockname()
+        self.sock.setblocking(False)  # a datagram already waiting costs one recv; poll only when none is
+        self._poll = select.poll()
+        self._poll.register(self.sock, select.POLLIN)
         self._buffer = bytearray(MAX_DATAGRAM_BYTES + 1)
         self._view = memoryview(self._buffer)
         self.output_size = DATA_HEADER.size + output_bytes
@@ -214,6 +229,10 @@ class DcpSession:
         self._next_seq = 1
         self._pending_seq = -1
         self._response = None
+        # NRT: the seqs of the step's STC_do_step and STC_send_outputs, and what came back for them
+        self.step_seq = self.outputs_seq = -1
+        self.outputs_acked = False
+        self.refusal = None  # (request name, error code) of a NACK that ends the step
         self.retransmissions = self.malformed = self.unexpected = 0
         self.broken = False  # gone or hung: nothing more is sent at the end
 
@@ -275,6 +294,32 @@ class DcpSession:
         if isinstance(response, pdu.StateAck):
             self.state = response.state
 
+    # -- the pipelined NRT step ----------------------------------------------------------------------------
+    def begin_step(self, step_seq: int, outputs_seq: int) -> None:
+        self.step_seq, self.outputs_seq = step_seq, outputs_seq
+        self.outputs_acked, self.refusal = False, None
+
+    def outputs_gone(self) -> bool:
+        """The step's STC_send_outputs acknowledged and the slave RUNNING since, without its Data: lost."""
+        return self.outputs_acked and self.state is _RUNNING
+
+    def ask_state(self, until: float, name: str, t_s: float | None) -> State | None:
+        """INF_state sent once; the state it tells by ``until`` (perf_counter), None if no answer came."""
+        seq = self.next_seq()
+        self._pending_seq, self._response = seq, None
+        self.send(pdu.encode(pdu.InfState(seq, SLAVE_ID)), name, t_s)
+        while self._response is None and self.pump(until, name, t_s):
+            pass
+        response, self._response, self._pending_seq = self._response, None, -1
+        if not isinstance(response, pdu.StateAck):
+            return None
+        self.state = response.state
+        return response.state
+
+    def refused(self, t_s: float | None) -> SimulationError:
+        name, code = self.refusal
+        return SimulationError(f"{self.describe}: {name} refused with {_error_name(code)} {_when(t_s)}")
+
     # -- the socket ----------------------------------------------------------------------------------------
     def send(self, datagram, name: str, t_s: float | None) -> None:
         try:
@@ -296,14 +341,17 @@ class DcpSession:
 
     def pump(self, deadline: float, name: str, t_s: float | None) -> bool:
         """Handle one datagram arriving by ``deadline`` (perf_counter); False if none came."""
-        remaining = deadline - perf_counter()
-        sock = self.sock
-        sock.settimeout(remaining if remaining > 0.0 else 0.0)
         try:
-            size = sock.recv_into(self._buffer)
+            try:
+                size = self.sock.recv_into(self._buffer)
+            except BlockingIOError:
+                remaining_s = deadline - perf_counter()
+                if remaining_s <= 0.0 or not self._poll.poll(remaining_s * 1e3):
+                    return False
+                size = self.sock.recv_into(self._buffer)
         except ConnectionRefusedError:
             raise self._refused(name, t_s) from None
-        except (TimeoutError, BlockingIOError):
+        except BlockingIOError:  # poll woke for nothing
             return False
         self._handle(size)
         return True
@@ -322,8 +370,8 @@ class DcpSession:
             self._on_data(seq, data_id, size)
         elif kind == _ACK and size == _ACK_PDU.size:
             self._on_response(_ACK_PDU.unpack_from(buffer)[2], _ACKED)
-        elif kind == _NTF and size == 3 and buffer[2] < _N_STATES:
-            self.state = State(buffer[2])
+        elif kind == _NTF and size == 3 and buffer[2] < len(_STATES):
+            self.state = _STATES[buffer[2]]
         else:
             self._handle_decoded(size)
 
@@ -341,8 +389,20 @@ class DcpSession:
             self.unexpected += 1
 
     def _on_response(self, resp_seq: int, response) -> None:
-        if resp_seq == self._pending_seq:  # else: the answer to an earlier copy of a request already answered
+        if resp_seq == self._pending_seq:
             self._response = response
+        elif resp_seq == self.outputs_seq:
+            self._on_outputs_response(response)
+        elif resp_seq == self.step_seq and isinstance(response, pdu.Nack):
+            self.refusal = ("STC_do_step", response.error_code)
+        # else: the answer to an earlier copy of a request already answered
+
+    def _on_outputs_response(self, response) -> None:
+        if response is _ACKED:
+            if not self.outputs_acked:
+                self.outputs_acked, self.state = True, State.SENDING_D
+        elif isinstance(response, pdu.Nack) and response.error_code != pdu.ErrorCode.PDU_NOT_ALLOWED_IN_THIS_STATE:
+            self.refusal = ("STC_send_outputs", response.error_code)
 
     def _on_data(self, seq: int, data_id: int, size: int) -> None:
         if data_id != OUTPUTS_DATA_ID or size != self.output_size:
@@ -386,6 +446,7 @@ class DcpSlave(ContactSlave):
         self.session: DcpSession | None = None
         self.running = self.ended = False
         self._expected_seq = _SEQ_MASK  # NRT: the seq of this step's outputs (the slave numbers them 0, 1, ..)
+        self._step_open = False  # NRT: the last step's outputs neither taken nor known lost yet
         self._round_trips = array.array("d")
         self.missing_outputs = 0
 
@@ -512,8 +573,7 @@ class DcpSlave(ContactSlave):
         """NRT: inputs, STC_do_step, STC_send_outputs, the outputs; SRT: inputs, then the newest outputs within
         the timeout. A step without its outputs holds the last result (counted)."""
         self.send_step(step)
-        wait_s = self.config.retry_interval_s if self.config.op_mode == "NRT" else self.config.timeout_s
-        result = self.receive_step(perf_counter() + wait_s)
+        result = self.receive_step(perf_counter() + self.config.timeout_s)
         return self._result if result is None else result
 
     def send_step(self, step) -> None:
@@ -521,6 +581,8 @@ class DcpSlave(ContactSlave):
         t_s = step.t_s
         if not self.running:
             self._open_run(step.step_s, t_s)
+        if self._step_open:
+            self._settle_open_step(self.session)
         state, plane = step.state, step.plane
         write_inputs(self._inputs, self._plan, t_s, state.position_m, state.rotation, state.velocity_m_per_s,
                      state.angular_velocity_rad_per_s, self._no_plane if plane is None else plane.values)
@@ -538,28 +600,28 @@ class DcpSlave(ContactSlave):
             self._step_remote(session, t_s)
 
     def _step_remote(self, session: DcpSession, t_s: float) -> None:
-        if session.state != State.RUNNING:  # the last step's RUNNING notification was lost
-            session.await_state(State.RUNNING, "STC_send_outputs", t_s)
-        seq = session.next_seq()
+        """STC_do_step and STC_send_outputs right behind the inputs: nothing waits in between (the slave is
+        RUNNING: the last step ended with its outputs, or with RUNNING told after they were lost)."""
+        seq, outputs_seq = session.next_seq(), session.next_seq()
         _SEQ.pack_into(self._do_step, 1, seq)
-        self._exchange_transition(session, self._do_step, seq, "STC_do_step", t_s, State.RUNNING, State.COMPUTING)
-        if session.state != State.COMPUTED:
-            session.await_state(State.COMPUTED, "STC_do_step", t_s)
-        seq = session.next_seq()
-        _SEQ.pack_into(self._send_outputs, 1, seq)
-        self._exchange_transition(session, self._send_outputs, seq, "STC_send_outputs", t_s, State.COMPUTED,
-                                  State.SENDING_D)
+        _SEQ.pack_into(self._send_outputs, 1, outputs_seq)
+        session.begin_step(seq, outputs_seq)
+        self._step_open = True
+        self._retry_at = self._sent_at + self.config.retry_interval_s
+        self._give_up_at = self._sent_at + self.config.timeout_s
+        session.send(self._do_step, "STC_do_step", t_s)
+        session.send(self._send_outputs, "STC_send_outputs", t_s)
 
-    @staticmethod
-    def _exchange_transition(session, datagram, seq, name, t_s, before, accepted) -> None:
-        session.exchange(datagram, seq, name, t_s)
-        if session.state == before:
-            session.state = accepted
+    def _settle_open_step(self, session: DcpSession) -> None:
+        """The last step missed its deadline (its outputs held, counted): settled before the next one is sent,
+        its outputs, if they still come, dropped."""
+        self._receive_nrt(session, math.inf, self._t_s)
+        session.fresh = False
 
     def receive_step(self, deadline_s: float):
         """Phase two: the StepResult of the newest outputs arrived by ``deadline_s`` (perf_counter), None if
-        none newer came (the last result stays; counted as a missing output). NRT stops waiting when the slave
-        is RUNNING again without having sent them."""
+        none newer came (the last result stays; counted as a missing output). NRT stops waiting when they are
+        known lost (see _receive_nrt); a step left open by its deadline is settled at the next send_step."""
         session, t_s = self.session, self._t_s
         if self.config.op_mode == "NRT":
             fresh = self._receive_nrt(session, deadline_s, t_s)
@@ -573,12 +635,46 @@ class DcpSlave(ContactSlave):
         return self._take_outputs(session, t_s)
 
     def _receive_nrt(self, session: DcpSession, deadline_s: float, t_s: float) -> bool:
-        """One datagram at a time until the outputs or the RUNNING the slave announces after sending them."""
-        while not session.fresh and session.state != State.RUNNING:
-            if not session.pump(deadline_s, "STC_send_outputs", t_s):
-                break
+        """One datagram at a time until this step's outputs come or are known lost, or ``deadline_s`` (the step
+        stays open); a recovery round every retry interval without them."""
+        if not self._step_open:  # already taken or known lost: nothing newer comes for this step
+            return False
+        while not session.fresh and not session.outputs_gone():
+            if session.pump(min(deadline_s, self._retry_at), "STC_do_step", t_s):
+                if session.refusal is not None:
+                    raise session.refused(t_s)
+            elif perf_counter() >= self._retry_at:
+                self._recover(session, t_s)
+            elif perf_counter() >= deadline_s:
+                return False
+        self._step_open = False
         session.closed_seq = self._expected_seq
         return session.fresh
+
+    def _recover(self, session: DcpSession, t_s: float) -> None:
+        """No outputs within a retry interval: INF_state, and what the slave has not executed re-sent with the
+        same seqs (what it did execute it only acknowledges again)."""
+        now = perf_counter()
+        if now >= self._give_up_at:
+            session.broken = True
+            raise SlaveUnavailable(f"{self.describe}: no answer to STC_do_step within {self.config.timeout_s:g} s "
+                                   f"at t={t_s:.6g} s")
+        self._retry_at = min(now + self.config.retry_interval_s, self._give_up_at)
+        state = session.ask_state(self._retry_at, "STC_do_step", t_s)
+        if session.refusal is not None:
+            raise session.refused(t_s)
+        if state is None or session.fresh or session.outputs_gone():
+            return
+        if state is _RUNNING:  # the do_step lost, or the send_outputs ahead of it (NACKed) and its ACK lost
+            session.send(self._do_step, "STC_do_step", t_s)
+            session.send(self._send_outputs, "STC_send_outputs", t_s)
+            session.retransmissions += 2
+        elif state is _COMPUTED:  # the send_outputs lost or NACKed (it came before its do_step)
+            session.send(self._send_outputs, "STC_send_outputs", t_s)
+            session.retransmissions += 1
+        else:
+            session.broken = True
+            raise SlaveUnavailable(f"{self.describe}: the slave is in {state.name} after STC_do_step at t={t_s:.6g} s")
 
     def _receive_srt(self, session: DcpSession, deadline_s: float, t_s: float) -> bool:
         """The newest outputs waiting, else the first by the deadline; none for timeout_s: the slave is gone."""

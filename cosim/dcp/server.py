@@ -20,8 +20,11 @@ RSP_state_ack, INF_error RSP_error_ack; NTF_state_changed only for the transitio
 
 A step's input is the latest Data(inputs) (the configured variables in `pos` order, float64): the wheel state
 (and the contact plane for a slave that needs it) and, if mapped, `time_s` (else t = n * numerator/denominator
-for the integer count n of time resolutions stepped). A request whose seq equals the last one answered is a
-retransmission: the last response is sent again and nothing is executed. Data sequence ids are checked
+for the integer count n of time resolutions stepped). A request whose seq is among the last 8 the registered
+master got acknowledged (RSP_ack, RSP_state_ack, RSP_error_ack) is a retransmission: its response is sent again
+and nothing is executed. A NACKed request is not remembered: sent again, it is executed then (the master
+pipelines STC_do_step and STC_send_outputs; a send_outputs NACKed because its do_step was lost or came behind it
+is executed when it comes again after the do_step). Data sequence ids are checked
 (`counters`: lost, duplicated, reordered; a step without a new input counts as missing_inputs and uses the
 last one).
 
@@ -64,6 +67,8 @@ OUTCOMES = ("forbidden", "oversized", "malformed", "unexpected", "foreign", "req
 COUNTERS = ("datagrams", *OUTCOMES, "nacks", "lost", "missing_inputs", "data_out", "late_slots", "slave_errors")
 
 _SEQ_WINDOW = 64  # data seq ids remembered behind the newest: an old one seen again is a duplicate
+_ANSWERS_KEPT = 8  # acknowledged requests whose responses are kept for retransmissions (a pipelined step: 2)
+_NACK = PduType.RSP_NACK
 _DATA_STATES = frozenset((State.CONFIGURED, State.INITIALIZED, State.SYNCHRONIZING, State.SYNCHRONIZED,
                           State.RUNNING, State.COMPUTING, State.COMPUTED, State.SENDING_D))
 _STOPPABLE = frozenset((State.PREPARED, State.CONFIGURED, State.INITIALIZED, State.SYNCHRONIZED, State.RUNNING,
@@ -127,7 +132,7 @@ class DcpSlaveServer:
         self._handlers = self._handler_table()
         self._do_step_request, self._send_outputs_request = _DoStep(), _SendOutputs()
         self._master = self._slave = self._clock = None
-        self._last_address = self._last_seq = self._last_response = None
+        self._answered, self._answers = None, {}  # the address the kept responses went to; seq -> response
         self.state = State.ALIVE
         self._clear_configuration()
 
@@ -246,9 +251,9 @@ class DcpSlaveServer:
     def _dispatch(self, request, entry, address) -> None:
         if entry is None or request.receiver != SLAVE_ID:  # a response, a notification, another slave's PDU
             self.counters["unexpected"] += 1
-        elif address == self._last_address and request.seq == self._last_seq:
+        elif address == self._answered and request.seq in self._answers:
             self.counters["retransmissions"] += 1
-            self.sock.sendto(self._last_response, address)
+            self.sock.sendto(self._answers[request.seq], address)
         elif self._master is not None and address != self._master:
             self.counters["foreign"] += 1
             self._send_nack(request.seq, ErrorCode.PDU_NOT_ALLOWED_IN_THIS_STATE, address)
@@ -268,11 +273,22 @@ class DcpSlaveServer:
                 response, then = handler(request, address)
             except _Refused as refused:
                 response = self._nack(request.seq, refused.code)
-        if address == self._master or self._master is None:  # the master's requests (deregister: its last)
-            self._last_address, self._last_seq, self._last_response = address, request.seq, response
+        if response[0] != _NACK and (address == self._master or self._master is None):  # deregister: its last
+            self._keep_answer(address, request.seq, response)
         self.sock.sendto(response, address)
         if then is not None:
             then()
+
+    def _keep_answer(self, address, seq: int, response: bytes) -> None:
+        """The response of an acknowledged request, kept for its retransmissions (the last few, one master)."""
+        answers = self._answers
+        if address != self._answered:
+            self._answered = address
+            answers.clear()
+        answers.pop(seq, None)
+        answers[seq] = response
+        if len(answers) > _ANSWERS_KEPT:
+            del answers[next(iter(answers))]
 
     def _nack(self, seq: int, code: ErrorCode) -> bytes:
         self.counters["nacks"] += 1
