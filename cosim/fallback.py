@@ -59,6 +59,7 @@ class FallbackSlave(ContactSlave):
                               stiffness_parameter=p.stiffness_parameter)
         self.timeout_s = float(getattr(primary, "timeout_s", DEFAULT_TIMEOUT_S))
         self.address = getattr(primary, "address", None)
+        self.free_running = getattr(primary, "free_running", False)
         self.active = False
         self.from_t_s: float | None = None  # the time the fallback took over
         self._primary_two_phase = _two_phase(primary)

@@ -5,7 +5,7 @@ Step n's slot is [T0 + n h, T0 + (n+1) h) on time.perf_counter(), n an integer (
     wait for the slot start (sleep, then busy-wait the last SPIN_S: a sleep wakes up late by up to ~0.1 ms)
     master state at t_n --> two-phase slaves: begin_step (the step is sent)
                         --> the other slaves: do_step, as in FixedStepOrchestrator
-                        --> two-phase slaves: finish_step(deadline = step begun + reply_budget_s)
+                        --> two-phase slaves: finish_step(deadline: see below)
     terrain.commit(), apply the wrenches, observers       ... the master integrates [t_n, t_n+1)
 
 A two-phase reply missing at its deadline is a reply miss, handled by the deadline policy:
@@ -15,8 +15,12 @@ A two-phase reply missing at its deadline is a reply miss, handled by the deadli
 * ``abort``: the run stops with one line naming the wheel, its address, the time and how late the reply is.
 
 A slave silent for its ``timeout_s`` stops the run with SlaveUnavailable (or a cosim.fallback.FallbackSlave
-around it hands the wheel to its fallback tier first). The deadline counts from when the step actually began,
-so that a run behind its slots does not count replies as missed that came within the budget.
+around it hands the wheel to its fallback tier first). A lockstep (NRT) slave replies to the step it was sent,
+so its deadline counts from when the step actually began: a run behind its slots does not count replies as
+missed that came within the budget. A free-running slave (``free_running``: DCP SRT, stepping on its own clock)
+sends outputs whenever its clock ticks, so its deadline is the slot start + reply_budget_s: a late step takes
+the newest outputs already there without waiting, and the run catches up (waiting for a fresh output every
+step would tie the run to the slave's clock and make any lateness permanent).
 
 Lateness of step n = the end of its work (the exchange and the master's integration: noted when step n+1 is
 ready to begin) minus the end of its slot; > 0 is a deadline miss. The clock starts after step 0 (T0 = the end
@@ -72,6 +76,7 @@ class _TwoPhaseWheel:
     index: int
     proxy: SlaveProxy
     timeout_s: float
+    free_running: bool = False  # steps on its own clock (DCP SRT): its deadline is the slot's, not the step's
     reply_misses: int = 0
     held: int = 0
     last_reply_s: float = 0.0  # perf_counter() time by which its last reply had come
@@ -96,7 +101,8 @@ class RealTimeOrchestrator(FixedStepOrchestrator):
             raise ValueError(f"reply_budget_s must be in (0, h = {self.step_s:g}] s, got {self.reply_budget_s:g}")
         self.lateness_s = np.full(self.n_steps, np.nan)  # per step; NaN: not (yet) known
         self._wall0_s = 0.0
-        self._two_phase = [_TwoPhaseWheel(k, proxy, float(getattr(proxy.slave, "timeout_s", DEFAULT_TIMEOUT_S)))
+        self._two_phase = [_TwoPhaseWheel(k, proxy, float(getattr(proxy.slave, "timeout_s", DEFAULT_TIMEOUT_S)),
+                                          bool(getattr(proxy.slave, "free_running", False)))
                            for k, proxy in enumerate(self.slaves) if proxy.two_phase]
         self._on_miss = getattr(self, f"_{deadline_policy}")
 
@@ -112,10 +118,11 @@ class RealTimeOrchestrator(FixedStepOrchestrator):
         t = self.time(n)
         if PENDING.signal_name is not None:
             raise PENDING.stop(t)
-        begun_s = wait_until(self._slot_start(n))
+        slot_s = self._slot_start(n)
+        begun_s = wait_until(slot_s)
         states = self.master.wheel_states(t)
         self._check_on_terrain(states, t)
-        results = self._step_slaves(t, states, begun_s + self.reply_budget_s)
+        results = self._step_slaves(t, states, slot_s + self.reply_budget_s, begun_s + self.reply_budget_s)
         self.terrain.commit()
         self.committed_step = n
         self.master.apply_wrenches([r.wrench for r in results])
@@ -140,7 +147,7 @@ class RealTimeOrchestrator(FixedStepOrchestrator):
         if self.n_steps:
             self.lateness_s[self.n_steps - 1] = perf_counter() - (self._wall0_s + self.n_steps * self.step_s)
 
-    def _step_slaves(self, t: float, states, deadline_s: float) -> list:
+    def _step_slaves(self, t: float, states, slot_deadline_s: float, begun_deadline_s: float) -> list:
         h = self.step_s
         for wheel in self._two_phase:
             wheel.proxy.begin_step(t, h, states[wheel.index])
@@ -148,6 +155,7 @@ class RealTimeOrchestrator(FixedStepOrchestrator):
         for k, step in self._local:
             results[k] = step(t, h, states[k])
         for wheel in self._two_phase:
+            deadline_s = slot_deadline_s if wheel.free_running else begun_deadline_s
             results[wheel.index] = self._reply(wheel, deadline_s, t)
         return results
 

@@ -61,11 +61,11 @@ class TwoPhaseSlave(ContactSlave):
         return result
 
 
-def _run(slave, policy, n_steps=8, observers=()):
+def _run(slave, policy, n_steps=8, observers=(), budget_s=BUDGET_S):
     master = KinematicMaster({"w": (1.0, 0.0, 0.2)}, velocity_m_per_s=(0.5, 0.0, 0.0))
     orchestrator = RealTimeOrchestrator(master, [SlaveProxy("w", slave)], flat_terrain((0.0, 3.0), (-1.0, 1.0), 0.5),
                                         H_S, n_steps, observers=observers, deadline_policy=policy,
-                                        reply_budget_s=BUDGET_S)
+                                        reply_budget_s=budget_s)
     orchestrator.run()
     return master, orchestrator
 
@@ -120,6 +120,61 @@ def test_abort_stops_with_one_line_naming_wheel_address_time_and_lateness():
     assert message.startswith("wheel 'w': its slave at 127.0.0.1:9 gave no reply within the reply budget of 5 ms at "
                               "t=0.04 s (late by ")
     assert "deadline_policy: abort" in message
+
+
+class FreeRunningSlave(TwoPhaseSlave):
+    """A slave on its own clock (DCP SRT): a new output every H_S from its start, whatever was sent; receive_step
+    takes the newest tick not yet taken, waiting for the next one until the deadline."""
+
+    free_running = True
+
+    def __init__(self):
+        super().__init__()
+        self.clock0_s, self.taken = None, -1
+
+    def send_step(self, step):
+        if self.clock0_s is None:
+            self.clock0_s = perf_counter()
+        self.pending = self._result_for(step)
+
+    def receive_step(self, deadline_s):
+        newest = int((perf_counter() - self.clock0_s) / H_S)
+        if newest <= self.taken:  # nothing new yet: wait for the next tick if it comes by the deadline
+            next_tick_s = self.clock0_s + (self.taken + 1) * H_S
+            if next_tick_s > deadline_s:
+                wait_until(deadline_s)
+                return None
+            wait_until(next_tick_s)
+            newest = self.taken + 1
+        self.taken = newest
+        return self.pending
+
+
+class _Hiccup:
+    """An observer that stalls the loop once for ``stall_s`` at step ``at`` (a machine hiccup)."""
+
+    def __init__(self, at, stall_s):
+        self.at, self.stall_s = at, stall_s
+
+    def on_step(self, n, t_s, states, results, master):
+        if n == self.at:
+            wait_until(perf_counter() + self.stall_s)
+
+    def close(self, error):
+        pass
+
+
+def test_a_run_behind_its_slots_catches_up_with_a_free_running_slave():
+    """After a stall of 6 slots the late steps take the free-running slave's newest output without waiting for a
+    fresh one, so the run is back on its slots by the end. Waiting for a tick every step, up to a budget of a whole
+    slot, would keep it 6 slots behind: the slave makes one output per slot."""
+    _, orchestrator = _run(FreeRunningSlave(), "hold_last_wrench", n_steps=30, observers=[_Hiccup(3, 6 * H_S)],
+                           budget_s=H_S)
+    assert orchestrator.lateness_s[3] > 5 * H_S  # the stall made step 3 late
+    # caught up: back within its slots (a median: the machine may hiccup again; without catching up it stays ~4
+    # slots behind)
+    assert np.median(orchestrator.lateness_s[-10:]) < 0.5 * H_S
+    assert orchestrator.figures()["held"]["w"] >= 1  # some late steps found no new output and held the last
 
 
 def test_a_bad_two_phase_reply_is_refused_by_the_proxy():

@@ -443,6 +443,7 @@ class DcpSlave(ContactSlave):
         self.config = config
         self.info = mapping_slave_info(config.mapping, "DCP slave", "dcp")
         self.address, self.timeout_s = config.address, config.timeout_s  # named by real-time runs and fallbacks
+        self.free_running = config.op_mode == "SRT"  # steps on its own clock: a late real-time step waits for nothing
         self.session: DcpSession | None = None
         self.running = self.ended = False
         self._expected_seq = _SEQ_MASK  # NRT: the seq of this step's outputs (the slave numbers them 0, 1, ..)
