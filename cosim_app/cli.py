@@ -224,15 +224,14 @@ def _read_scenario(path, data):
     """A rover scenario's data -> Scenario; a rig or experiment file is refused with the command that runs it."""
     from .experiment import is_experiment_data
     from .rig import is_rig_data
+    from .serve import is_serve_data
 
+    if is_serve_data(data):  # first: a slave file with a stray rig key is a slave file (rig files have no wheel)
+        raise ConfigError("contact", f"a DCP slave file: serve it with `cosim serve {path}`")
     if is_rig_data(data):
         raise ConfigError("rig", f"a single-wheel rig file: run it with `cosim rig {path}`")
     if is_experiment_data(data):
         raise ConfigError("setups", f"an experiment file: run it with `cosim experiment {path}`")
-    from .serve import is_serve_data
-
-    if is_serve_data(data):
-        raise ConfigError("contact", f"a DCP slave file: serve it with `cosim serve {path}`")
     path = Path(path)
     return parse_scenario(data, path.parent, path.stem)
 
@@ -240,17 +239,16 @@ def _read_scenario(path, data):
 def _validate(args) -> int:
     from .experiment import is_experiment_data
     from .rig import is_rig_data
+    from .serve import is_serve_data
 
     try:
         data = _read_data(args)
+        if is_serve_data(data):  # before is_rig_data: see _read_scenario
+            return _validate_serve(args.scenario, data)
         if is_rig_data(data):
             return _validate_rig(args.scenario, data)
         if is_experiment_data(data):
             return _validate_experiment(args.scenario, data)
-        from .serve import is_serve_data
-
-        if is_serve_data(data):
-            return _validate_serve(args.scenario, data)
         scenario = _read_scenario(args.scenario, data)
         from .scenario import build_terrain, check_start_on_terrain
 
@@ -292,12 +290,11 @@ def _serve(args) -> int:
 def _validate_serve(path, data) -> int:
     import dataclasses
 
-    from .serve import build_server, parse_serve
+    from .serve import parse_serve, served, what_is_served
 
     spec = parse_serve(data, Path(path))
-    build_server(dataclasses.replace(spec, port=0)).close()  # the slave made and checked as `cosim serve` would
-    print(f"{path}: ok (DCP slave: {spec.contact.type} for wheel radius {spec.wheel.radius_m:g} m, width "
-          f"{spec.wheel.width_m:g} m, {spec.op_mode}; serve it with `cosim serve {path}`)")
+    served(dataclasses.replace(spec, port=0)).close()  # the slave (or rig) made and checked as `cosim serve` would
+    print(f"{path}: ok (DCP slave: {what_is_served(spec)}, {spec.op_mode}; serve it with `cosim serve {path}`)")
     return 0
 
 

@@ -13,14 +13,21 @@ SLAVE.yaml (the keys as a scenario writes them; errors name the key path)::
     soil: {preset: paper_table1}   # as a scenario's terrain soil
     contact: {type: bekker}        # as a scenario wheel's contact: any non-deforming tier, or an FMU
     dcp: {name: front, host: 127.0.0.1, port: 0, op_mode: NRT, uuid: ...}   # optional; the command line wins
+    sensor: {latency_s: 0.005, jitter_s: 0.001, force_noise_N: 2.0, ...}  # optional: an emulated test rig
+                                   # (cosim_app.rig_emulator; SRT only)
 
 The served wheel's dcpSlaveDescription.xml (the canonical variables of cosim.dcp.description, with the port
 actually bound) is written beside SLAVE.yaml as ``<stem>.dcpSlaveDescription.xml`` unless told otherwise. Its
 uuid is stable for a file and name (derived from both) unless ``dcp.uuid`` gives one, so a master keeps its
 copy of the description across restarts of the server.
+
+With a ``sensor`` section the tier is served as an emulated single-wheel test rig (cosim_app.rig_emulator: the
+tier behind a noisy force-torque sensor, output datagrams delayed, the rig's own drifting clock); it needs op mode
+SRT. SIGINT and SIGTERM (handled from before the description is written) stop serving with exit code 0.
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import logging
 import signal
@@ -39,6 +46,7 @@ from cosim.terrain import SoilParameters
 from .config import (NON_NEGATIVE, ContactSpec, _read_contact, _read_geometry, _read_gravity, _Section, load_yaml,
                      read_soil, wheel_geometry_defaults)
 from .registry import make_slave
+from .rig_emulator import SensorSettings, read_sensor, rig_parts
 
 OP_MODES = ("NRT", "SRT")
 
@@ -55,11 +63,14 @@ class ServeSpec:
     port: int
     op_mode: str
     uuid: str
+    sensor: SensorSettings | None = None  # a ``sensor`` section: served as an emulated rig
 
 
 def is_serve_data(data) -> bool:
-    """A SLAVE.yaml's data: a wheel and its contact, no rover."""
-    return isinstance(data, dict) and "contact" in data and "wheel" in data and "rover" not in data
+    """A SLAVE.yaml's data: a top-level wheel and its contact (a rig file has its wheel under ``rig``), no rover
+    (a scenario) and no setups (an experiment)."""
+    return (isinstance(data, dict) and "contact" in data and "wheel" in data
+            and not any(key in data for key in ("rover", "setups", "scenario")))
 
 
 def load_serve(path) -> ServeSpec:
@@ -84,6 +95,7 @@ def parse_serve(data, path: Path) -> ServeSpec:
     default_uuid = uuid.uuid5(uuid.NAMESPACE_URL, f"rover-cosim:{path.resolve()}:{name}")
     given_uuid = dcp.string("uuid", str(default_uuid))
     dcp.done()
+    sensor = read_sensor(top)
     top.done()
     try:
         slave_uuid = str(uuid.UUID(given_uuid))
@@ -91,7 +103,7 @@ def parse_serve(data, path: Path) -> ServeSpec:
         raise ConfigError("dcp.uuid", f"not a UUID: {given_uuid!r}") from None
     wheel = WheelSpec(name, values["radius_m"], values["width_m"], values["mass_kg"], values["grouser_count"],
                       values["grouser_height_m"], supported_mass_kg, gravity)
-    return ServeSpec(wheel, soil, contact, name, host, port, op_mode, slave_uuid)
+    return ServeSpec(wheel, soil, contact, name, host, port, op_mode, slave_uuid, sensor)
 
 
 def _refuse_deforming(contact: ContactSpec) -> None:
@@ -102,15 +114,39 @@ def _refuse_deforming(contact: ContactSpec) -> None:
                                           f"single-point tier (bekker, penalty, rigid) or an FMU")
 
 
-def build_server(spec: ServeSpec, allow=None) -> DcpSlaveServer:
-    """The server of a checked spec, bound (port 0: a free one)."""
-    first = make_slave(spec.contact)  # an FMU declares its interface on loading: its info comes from it
+def build_server(spec: ServeSpec, allow=None, server_class=DcpSlaveServer, wrap=None, note: str = ""):
+    """The server of a checked spec, bound (port 0: a free one): ``server_class`` (DcpSlaveServer's arguments)
+    serving the spec's tier, each one made seen through ``wrap`` (None: the bare tier); ``note`` is added to the
+    description's text."""
+    def make():
+        tier = make_slave(spec.contact)
+        return tier if wrap is None else wrap(tier)
+
+    first = make()  # an FMU declares its interface on loading: its info comes from it
     description = canonical_description(spec.name, spec.uuid, spec.host, spec.port, first.info.diagnostics,
                                         first.info.terrain == CONTACT_PLANE, spec.wheel.radius_m, spec.wheel.width_m,
                                         op_modes=(spec.op_mode,))
+    if note:
+        description = dataclasses.replace(description, description=f"{description.description}; {note}")
     slaves = iter([first])
-    return DcpSlaveServer(lambda: next(slaves, None) or make_slave(spec.contact), spec.wheel, spec.soil,
-                          description, spec.host, spec.port, spec.op_mode, allow)
+    return server_class(lambda: next(slaves, None) or make(), spec.wheel, spec.soil, description, spec.host,
+                        spec.port, spec.op_mode, allow)
+
+
+def served(spec: ServeSpec, allow=None) -> DcpSlaveServer:
+    """The server ``cosim serve`` runs for a spec: the emulated rig (cosim_app.rig_emulator.RigServer, the tier
+    behind the sensor) for one with a sensor section, else the bare tier."""
+    if spec.sensor is None:
+        return build_server(spec, allow)
+    return build_server(spec, allow, **rig_parts(spec.sensor))
+
+
+def what_is_served(spec: ServeSpec) -> str:
+    """The tier, and the rig around it, in words."""
+    if spec.sensor is None:
+        return f"{spec.contact.type} for wheel radius {spec.wheel.radius_m:g} m, width {spec.wheel.width_m:g} m"
+    return (f"{spec.contact.type} as an emulated test rig for wheel radius {spec.wheel.radius_m:g} m, width "
+            f"{spec.wheel.width_m:g} m ({spec.sensor.text()})")
 
 
 def warm_up(spec: ServeSpec) -> None:
@@ -147,29 +183,42 @@ def write_description(server: DcpSlaveServer, path) -> Path:
 
 
 def serve(args) -> int:
-    """The ``serve`` command: bind, write the description, serve until SIGINT/SIGTERM (exit 0)."""
+    """The ``serve`` command: bind, warm up, write the description, serve until SIGINT/SIGTERM (exit 0)."""
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="%(message)s")
     spec = load_serve(args.slave)
     spec = dataclasses.replace(spec, host=args.host or spec.host, op_mode=args.op_mode or spec.op_mode,
                                port=spec.port if args.port is None else args.port)
-    server = build_server(spec, args.allow or None)
-    try:
-        warm_up(spec)
-        path = write_description(server, args.description_out or default_description_path(args.slave))
-        print(f"serving {spec.contact.type} for wheel radius {spec.wheel.radius_m:g} m, width "
-              f"{spec.wheel.width_m:g} m on {server.address} ({spec.op_mode}); description: {path}")
-        print(f"a rover wheel uses it with:\n  contact: {{type: dcp, description: {path}, address: {server.address}}}",
-              flush=True)
-        received = _serve_until_signal(server)
-    finally:
-        server.close()
-    figures = ", ".join(f"{k} {v}" for k, v in server.counters.items() if v)
-    print(f"stopped by {received}; {figures or 'nothing received'}", flush=True)
+    server = served(spec, args.allow or None)
+    # handled before the description announces the server: a signal right after it must stop it cleanly
+    with _stopped_by_signal(server) as received:
+        try:
+            warm_up(spec)
+            _announce(server, spec, args.description_out or default_description_path(args.slave))
+            server.serve_forever()
+        finally:
+            server.close()
+    figures = ", ".join(f"{k} {v}" for k, v in _figures(server).items() if v)
+    print(f"stopped by {received[0]}; {figures or 'nothing received'}", flush=True)
     return 0
 
 
-def _serve_until_signal(server: DcpSlaveServer) -> str:
-    """Serves until SIGINT or SIGTERM; the signal's name."""
+def _announce(server: DcpSlaveServer, spec: ServeSpec, description_path) -> None:
+    """The description written (the port bound) and the lines saying how a rover wheel uses it."""
+    path = write_description(server, description_path)
+    print(f"serving {what_is_served(spec)} on {server.address} ({spec.op_mode}); description: {path}")
+    op_mode = ", op_mode: SRT" if spec.op_mode == "SRT" else ""
+    print(f"a rover wheel uses it with:\n  contact: {{type: dcp, description: {path}, address: {server.address}"
+          f"{op_mode}}}", flush=True)
+
+
+def _figures(server: DcpSlaveServer) -> dict:
+    """The server's counters (the rig's with its delay line's)."""
+    return getattr(server, "figures", server.counters)
+
+
+@contextlib.contextmanager
+def _stopped_by_signal(server: DcpSlaveServer):
+    """SIGINT and SIGTERM stop ``server``; yields the list that gets the signal's name."""
     received = []
 
     def note(signum, frame):
@@ -178,8 +227,7 @@ def _serve_until_signal(server: DcpSlaveServer) -> str:
 
     previous = {s: signal.signal(s, note) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        server.serve_forever()
+        yield received
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
-    return received[0]

@@ -1,10 +1,11 @@
-"""The rig emulator (examples/hil/rig_emulator.py): its delay line and sensor noise, and the paper rover in real
-time with its front wheel on the emulator running as a separate process (started here on a free loopback port).
+"""The rig emulator (cosim_app.rig_emulator: a served-slave file with a ``sensor`` section, ``cosim serve``): its
+delay line and sensor noise, the file and its errors, and the paper rover in real time with its front wheel on
+``cosim serve examples/hil/rig.yaml`` running as a separate process (started here on a free loopback port).
 """
 from __future__ import annotations
 
 import contextlib
-import importlib.util
+import dataclasses
 import signal
 import subprocess
 import sys
@@ -18,29 +19,20 @@ import pytest
 import yaml
 
 from cosim.contract import ContactPlane, Diagnostic, SlaveInfo, StepInput, StepResult, WheelState, Wrench
-from cosim.dcp.description import read_slave_description
+from cosim.dcp.description import read_slave_description, write_slave_description
 from cosim.dcp.remote import DcpConfig, DcpSlave
 from cosim.errors import ConfigError
 from cosim.slave import ContactSlave
+from cosim_app import rig_emulator
+from cosim_app.cli import main
 from cosim_app.config import _Section, load_yaml, parse_scenario
 from cosim_app.overrides import apply_overrides
 from cosim_app.scenario import run_scenario
+from cosim_app.serve import is_serve_data, load_serve, served, warm_up, write_description
 
 ROOT = Path(__file__).resolve().parents[1]
 HIL = ROOT / "examples" / "hil"
-EMULATOR = HIL / "rig_emulator.py"
 H_S = 0.001
-
-
-def _load_emulator():
-    spec = importlib.util.spec_from_file_location("rig_emulator", EMULATOR)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
-
-
-rig_emulator = _load_emulator()
 
 
 # -- the delay line ----------------------------------------------------------------------------------------------
@@ -155,46 +147,102 @@ def test_sensor_noise_is_seeded_and_a_noise_free_sensor_passes_the_wrench_throug
 
 
 # -- the rig file ---------------------------------------------------------------------------------------------------
-def _rig_yaml(tmp_path, **rig) -> Path:
+def _rig_yaml(tmp_path, dcp=None, **sensor) -> Path:
     data = load_yaml(HIL / "rig.yaml", "rig emulator")
-    data["rig"].update(rig)
-    data["dcp"]["port"] = 0
+    data["sensor"].update(sensor)
+    data["dcp"].update(port=0, **(dcp or {}))
     path = tmp_path / "rig.yaml"
     path.write_text(yaml.safe_dump(data))
     return path
 
 
-def test_rig_yaml_is_a_served_slave_plus_the_rig_settings(tmp_path):
-    spec, rig = rig_emulator.load_rig(HIL / "rig.yaml")
-    assert (spec.contact.type, spec.port, spec.wheel.radius_m, spec.wheel.gravity_m_per_s2) == ("bekker", 47011,
-                                                                                                0.125, 1.62)
-    assert rig == rig_emulator.RigSettings(latency_s=0.005, jitter_s=0.001, force_noise_N=2.0, torque_noise_Nm=0.05,
-                                           seed=1, clock_drift_ppm=50.0)
-    with pytest.raises(ConfigError, match=r"^rig\.jitter_s: must be >= 0, got -0\.001$"):
-        rig_emulator.load_rig(_rig_yaml(tmp_path, jitter_s=-0.001))
-    with pytest.raises(ConfigError, match=r"^rig\.noise_N: unknown key"):
-        rig_emulator.load_rig(_rig_yaml(tmp_path, noise_N=1.0))
+def test_rig_yaml_is_a_served_slave_with_a_sensor_section(tmp_path):
+    spec = load_serve(HIL / "rig.yaml")
+    assert (spec.contact.type, spec.port, spec.op_mode, spec.wheel.radius_m, spec.wheel.gravity_m_per_s2) == (
+        "bekker", 47011, "SRT", 0.125, 1.62)
+    assert spec.sensor == rig_emulator.SensorSettings(latency_s=0.005, jitter_s=0.001, force_noise_N=2.0,
+                                                      torque_noise_Nm=0.05, seed=1, clock_drift_ppm=50.0)
+    assert load_serve(HIL / "bekker_wheel.yaml").sensor is None
+    with pytest.raises(ConfigError, match=r"^sensor\.jitter_s: must be >= 0, got -0\.001$"):
+        load_serve(_rig_yaml(tmp_path, jitter_s=-0.001))
+    with pytest.raises(ConfigError, match=r"^sensor\.latency_s: must be >= 0, got -1$"):
+        load_serve(_rig_yaml(tmp_path, latency_s=-1))
+    with pytest.raises(ConfigError, match=r"^sensor\.clock_drift_ppm: must be > -1e\+06"):
+        load_serve(_rig_yaml(tmp_path, clock_drift_ppm=-1e6))
+    with pytest.raises(ConfigError, match=r"^sensor\.noise_N: unknown key"):
+        load_serve(_rig_yaml(tmp_path, noise_N=1.0))
 
 
-def test_a_deforming_tier_or_a_bad_rig_key_is_one_line_and_exit_code_2(tmp_path, capsys):
+def test_served_slave_files_are_told_from_rig_scenario_and_experiment_files():
+    kinds = {str(p.relative_to(ROOT)): is_serve_data(load_yaml(p)) for p in (ROOT / "examples").rglob("*.yaml")}
+    assert {k for k, served_slave in kinds.items() if served_slave} == {"examples/hil/rig.yaml",
+                                                                          "examples/hil/bekker_wheel.yaml"}
+
+
+def test_rig_yaml_validates_as_an_emulated_rig(capsys):
+    assert main(["validate", str(HIL / "rig.yaml")]) == 0
+    out, err = capsys.readouterr()
+    assert err == ""
+    assert out == (f"{HIL / 'rig.yaml'}: ok (DCP slave: bekker as an emulated test rig for wheel radius 0.125 m, "
+                   f"width 0.125 m (rig emulator: output datagrams delayed 5 ms + uniform jitter +-1 ms (order kept); "
+                   f"Gaussian sensor noise std dev 2 N per force and 0.05 N.m per torque component (seed 1); clock "
+                   f"drift 50 ppm), SRT; serve it with `cosim serve {HIL / 'rig.yaml'}`)\n")
+
+
+def test_a_slave_file_with_the_old_rig_key_is_read_as_a_slave_file(tmp_path, capsys):
+    """Not as a single-wheel rig file (which would want a terrain): the stray key is named."""
+    data = load_yaml(HIL / "rig.yaml")
+    data["rig"] = data.pop("sensor")
+    path = tmp_path / "old_rig.yaml"
+    path.write_text(yaml.safe_dump(data))
+    assert main(["validate", str(path)]) == 2
+    assert capsys.readouterr().err == (f"error: {path}: rig: unknown key; known keys here: contact, dcp, gravity, "
+                                      f"gravity_m_per_s2, sensor, soil, wheel\n")
+
+
+def test_the_shipped_description_is_the_one_cosim_serve_writes_for_rig_yaml(tmp_path):
+    """paper_rover_rig.yaml reads it: it must not go stale (rig.yaml fixes port and uuid)."""
+    server = served(dataclasses.replace(load_serve(HIL / "rig.yaml"), port=0))
+    try:
+        description = dataclasses.replace(server.description, control_host="127.0.0.1", control_port=47011)
+    finally:
+        server.close()
+    write_slave_description(description, tmp_path / "rig.xml")
+    assert (tmp_path / "rig.xml").read_text() == (HIL / "rig.dcpSlaveDescription.xml").read_text()
+
+
+def _serve(*args):
+    return [sys.executable, "-m", "cosim_app.cli", "serve", *map(str, args)]
+
+
+def test_a_deforming_tier_a_bad_sensor_key_or_a_sensor_in_lockstep_is_one_line_and_exit_code_2(tmp_path, capsys):
     data = load_yaml(HIL / "rig.yaml", "rig emulator")
     data["contact"] = {"type": "scm"}
     path = tmp_path / "scm_rig.yaml"
     path.write_text(yaml.safe_dump(data))
-    assert rig_emulator.main([str(path)]) == 2
+    assert main(["serve", str(path)]) == 2
     assert capsys.readouterr().err == (f"error: {path}: contact.type: 'scm' deforms the terrain: it cannot be served "
                                        f"over DCP (it needs the shared terrain, which stays with the master); serve a "
                                        f"single-point tier (bekker, penalty, rigid) or an FMU\n")
-    assert rig_emulator.main([str(_rig_yaml(tmp_path, latency=0.001))]) == 2
-    assert capsys.readouterr().err.startswith(f"error: {tmp_path / 'rig.yaml'}: rig.latency: unknown key; known keys "
-                                              f"here: clock_drift_ppm, force_noise_N, jitter_s, latency_s, seed")
+    assert main(["serve", str(_rig_yaml(tmp_path, latency=0.001))]) == 2
+    assert capsys.readouterr().err.startswith(f"error: {tmp_path / 'rig.yaml'}: sensor.latency: unknown key; known "
+                                              f"keys here: clock_drift_ppm, force_noise_N, jitter_s, latency_s, seed")
+    lockstep = (f"error: {tmp_path / 'rig.yaml'}: sensor: an emulated rig serves in SRT only (latency, jitter and "
+                f"clock drift mean nothing in lockstep), not NRT: set dcp.op_mode: SRT or pass --op-mode SRT\n")
+    nrt_file = _rig_yaml(tmp_path, dcp={"op_mode": "NRT"})
+    for command in (["serve", str(nrt_file)], ["validate", str(nrt_file)]):
+        assert main(command) == 2
+        assert capsys.readouterr().err == lockstep
+    assert main(["serve", str(_rig_yaml(tmp_path)), "--op-mode", "NRT"]) == 2  # the command line wins
+    assert capsys.readouterr().err == lockstep
+    assert not list(tmp_path.glob("*.xml"))
 
 
 def test_the_description_states_the_rig_and_offers_srt_only(tmp_path):
-    spec, rig = rig_emulator.load_rig(_rig_yaml(tmp_path))
-    server = rig_emulator.build_rig_server(spec, rig)
+    server = served(load_serve(_rig_yaml(tmp_path)))
+    assert isinstance(server, rig_emulator.RigServer)
     try:
-        path = rig_emulator.write_description(server, tmp_path / "rig.xml")
+        path = write_description(server, tmp_path / "rig.xml")
         description = read_slave_description(path)
     finally:
         server.close()
@@ -207,16 +255,21 @@ def test_the_description_states_the_rig_and_offers_srt_only(tmp_path):
 
 # -- the emulator as a process ----------------------------------------------------------------------------------
 @contextlib.contextmanager
-def emulator(tmp_path, **rig):
-    """The emulator on a free loopback port; yields (process, its description path); stopped with SIGINT."""
+def emulator(tmp_path, **sensor):
+    """``cosim serve`` of the rig on a free loopback port; yields (process, its description path); stopped with
+    SIGINT."""
     description = tmp_path / "rig.dcpSlaveDescription.xml"
-    process = subprocess.Popen([sys.executable, str(EMULATOR), str(_rig_yaml(tmp_path, **rig)), "--port", "0",
-                                "--description-out", str(description)], cwd=ROOT, stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen(_serve(_rig_yaml(tmp_path, **sensor), "--port", 0, "--description-out", description),
+                               cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         first = process.stdout.readline()  # written once the port is bound and the description is on disk
-        assert first.startswith("emulating a rig with bekker"), first + process.stderr.read()
-        process.stdout.readline(), process.stdout.readline()
+        assert first.startswith("serving bekker as an emulated test rig for wheel radius 0.125 m"), \
+            first + process.stderr.read()
+        assert first.rstrip().endswith(f" (SRT); description: {description}")
+        process.stdout.readline()
+        assert process.stdout.readline().strip() == (f"contact: {{type: dcp, description: {description}, address: "
+                                                     f"127.0.0.1:{read_slave_description(description).control_port}, "
+                                                     f"op_mode: SRT}}")
         yield process, description
     finally:
         if process.poll() is None:
@@ -240,12 +293,33 @@ def test_sigterm_stops_the_emulator_with_exit_code_0_and_its_counters(tmp_path):
     assert line == "stopped by SIGTERM; nothing received"
 
 
+def test_sigterm_as_soon_as_the_description_appears_still_exits_0(tmp_path):
+    """The signals are handled before the description announces the server (the race: SIGTERM sent the moment
+    the file exists, several times)."""
+    slave_yaml = _rig_yaml(tmp_path)
+    for attempt in range(3):
+        description = tmp_path / f"{attempt}.xml"
+        process = subprocess.Popen(_serve(slave_yaml, "--port", 0, "--description-out", description), cwd=ROOT,
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            deadline_s = time.monotonic() + 60.0
+            while not description.exists() and process.poll() is None and time.monotonic() < deadline_s:
+                time.sleep(1e-4)  # the signal comes right after the file, in the window the fix closed
+            process.send_signal(signal.SIGTERM)
+            out, err = process.communicate(timeout=30)
+        finally:
+            process.kill()
+        assert process.returncode == 0, (attempt, err)
+        assert out.strip().splitlines()[-1] == "stopped by SIGTERM; nothing received"
+
+
 def test_clock_drift_makes_the_rig_step_faster_than_the_master(tmp_path):
     """With +20 % drift the rig's slots (each sent or skipped as late) come 1.2 times as often as the master's
     steps of the same size."""
-    spec, rig = rig_emulator.load_rig(_rig_yaml(tmp_path, clock_drift_ppm=2e5, latency_s=0.0, jitter_s=0.0))
-    server = rig_emulator.build_rig_server(spec, rig)
-    path = rig_emulator.write_description(server, tmp_path / "rig.xml")
+    spec = load_serve(_rig_yaml(tmp_path, clock_drift_ppm=2e5, latency_s=0.0, jitter_s=0.0))
+    warm_up(spec)  # as cosim serve does: no kernel compiling in the rig's first slots
+    server = served(spec)
+    path = write_description(server, tmp_path / "rig.xml")
     thread = threading.Thread(target=server.serve_forever, args=(0.01,), daemon=True)
     thread.start()
     slave = DcpSlave(DcpConfig.from_config(_Section({"description": str(path), "op_mode": "SRT"}, "contact"),

@@ -1,6 +1,6 @@
 # The paper rover (examples/paper_rover.yaml) in real time with its front wheel on the emulated test rig
-# (rig.yaml, served by rig_emulator.py on 127.0.0.1:47011): in two terminals
-#   python examples/hil/rig_emulator.py examples/hil/rig.yaml
+# (rig.yaml, served by `cosim serve` on 127.0.0.1:47011): in two terminals
+#   cosim serve examples/hil/rig.yaml
 #   cosim run examples/hil/paper_rover_rig.yaml --out results/hil
 # If the rig goes away mid-run, the local Bekker tier takes the front wheel over (front.fallback_active: 1).
 name: paper_rover_rig

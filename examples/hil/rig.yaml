@@ -1,7 +1,8 @@
 # A single-wheel test rig, emulated: the paper rover's front wheel (Table 1) on the paper's soil, played by the
-# single-point Bekker tier behind a force-torque sensor with latency, jitter and noise. Start it with
-#   python examples/hil/rig_emulator.py examples/hil/rig.yaml
-# It writes rig.dcpSlaveDescription.xml beside this file; paper_rover_rig.yaml drives it.
+# single-point Bekker tier behind a force-torque sensor with latency, jitter and noise. Serve it with
+#   cosim serve examples/hil/rig.yaml
+# It (re)writes rig.dcpSlaveDescription.xml beside this file (shipped, so that paper_rover_rig.yaml, which
+# reads it, validates before the rig ever ran); paper_rover_rig.yaml drives it.
 wheel:
   radius_m: 0.125
   width_m: 0.125
@@ -15,7 +16,9 @@ contact: {type: bekker}
 dcp:
   name: front_wheel_rig
   port: 47011                  # fixed, so that the description and the rover file need no editing
-rig:
+  op_mode: SRT                 # a rig runs on its own clock (the sensor section needs it)
+  uuid: db04da2f-adf7-467a-acc2-82b39ed31e87   # fixed: the shipped description stays valid in any checkout
+sensor:
   latency_s: 0.005             # sensor to network: each sample leaves 5 ms after it was taken ...
   jitter_s: 0.001              # ... +- up to 1 ms (uniform half-width; the order is kept)
   force_noise_N: 2.0           # Gaussian std dev on each force component
