@@ -359,7 +359,8 @@ def _parser() -> argparse.ArgumentParser:
 def _add_serve_command(commands) -> None:
     serve = commands.add_parser("serve", help="serve one contact slave (a tier or an FMU) as a DCP slave over UDP "
                                               "and write its dcpSlaveDescription.xml")
-    serve.add_argument("slave", help="SLAVE.yaml: wheel, soil, contact (and dcp: name, host, port, op_mode)")
+    serve.add_argument("slave", help="SLAVE.yaml: wheel, soil, contact (and dcp: name, host, port, op_mode; "
+                                      "sensor: an emulated test rig, SRT)")
     serve.add_argument("--host", help="address to bind (default: dcp.host or 127.0.0.1; another needs --allow)")
     serve.add_argument("--port", type=int, help="UDP port (default: dcp.port or 0, a free one)")
     serve.add_argument("--op-mode", choices=("NRT", "SRT"), help="NRT lockstep or SRT on the slave's own clock "
