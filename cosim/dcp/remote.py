@@ -429,13 +429,6 @@ class DcpSession:
         self._handle(size)
         return True
 
-    def await_datagram(self, deadline: float) -> None:
-        """Block until a datagram waits or ``deadline``: when one certainly is not there yet, this spares the
-        failed recv a pump would begin with."""
-        remaining_s = deadline - perf_counter()
-        if remaining_s > 0.0:
-            self._poll.poll(remaining_s * 1e3)
-
     def drain(self, name: str, t_s: float | None) -> None:
         """Handle every datagram already waiting."""
         while self.pump(0.0, name, t_s):
@@ -721,7 +714,6 @@ class DcpSlave(ContactSlave):
         stays open); a recovery round every retry interval without them."""
         if not self._step_open:  # already taken or known lost: nothing newer comes for this step
             return False
-        session.await_datagram(min(deadline_s, self._retry_at))  # the last step's datagrams were all taken
         while not session.fresh and not session.outputs_gone():
             if session.pump(min(deadline_s, self._retry_at), "STC_do_step", t_s):
                 if session.refusal is not None:
@@ -732,8 +724,6 @@ class DcpSlave(ContactSlave):
                 return False
         self._step_open = False
         session.closed_seq = self._expected_seq
-        if session.fresh:
-            session.pump(0.0, "STC_do_step", t_s)  # the NTF RUNNING sent right behind the outputs, mostly there
         return session.fresh
 
     def _recover(self, session: DcpSession, t_s: float) -> None:
