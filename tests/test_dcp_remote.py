@@ -57,9 +57,9 @@ def rover(end_time_s=END_TIME_S) -> dict:
 
 
 @contextmanager
-def served(tmp_path, wheel, soil, op_mode="NRT", radius_m=None, op_modes=("NRT", "SRT")):
+def served(tmp_path, wheel, soil, op_mode="NRT", radius_m=None, op_modes=("NRT", "SRT"), slave=None):
     """A Bekker slave served on a thread (127.0.0.1, a free port), its description written to a file."""
-    server = DcpSlaveServer(BekkerSlave(), wheel, soil, _description(wheel, 0, radius_m, op_modes), port=0,
+    server = DcpSlaveServer(slave or BekkerSlave(), wheel, soil, _description(wheel, 0, radius_m, op_modes), port=0,
                             op_mode=op_mode)
     path = tmp_path / "bekker.xml"
     description = dataclasses.replace(_description(wheel, server.port, radius_m, op_modes),
@@ -291,6 +291,118 @@ def test_lost_control_pdus_are_retransmitted_and_the_steps_stay_exact(wheel_soil
     figures = slave.run_figures()
     assert figures["retransmissions"] >= 4 and figures["missing_outputs"] == 0
     assert figures["round_trip_p50_s"] > 0 and figures["round_trip_p99_s"] >= figures["round_trip_p50_s"]
+
+
+class StepRelay(SlaveRelay):
+    """The relay knowing the step (the seq of the last Data(inputs) it passed to the slave): ``fault(direction,
+    step, kind, k, datagram)`` gives the datagram to pass on (None: dropped; k counts that PDU type in that
+    direction within the step), before the relay's own Faults."""
+
+    def __init__(self, server_address, fault=None, **faults):
+        super().__init__(server_address, **faults)
+        self.fault, self.step, self._counts = fault, None, {}
+
+    def _route(self, direction, datagram):
+        kind = datagram[0] if datagram else None
+        if direction == "to_server" and kind == PduType.DAT_INPUT_OUTPUT:
+            self.step, self._counts = decode(datagram).seq, {}
+        k = self._counts[direction, kind] = self._counts.get((direction, kind), -1) + 1
+        if self.fault is not None and self.step is not None:
+            datagram = self.fault(direction, self.step, kind, k, datagram)
+            if datagram is None:
+                self.dropped[direction] += 1
+                return
+        super()._route(direction, datagram)
+
+
+class CountingBekker(BekkerSlave):
+    """The served tier, counting the steps it takes."""
+
+    steps = 0
+
+    def do_step(self, step):
+        self.steps += 1
+        return super().do_step(step)
+
+
+def _drop_at_step(step, kinds):
+    """A StepRelay fault: the datagrams to the master of the given (PDU type, k) in that step dropped."""
+    def fault(direction, at, kind, k, datagram):
+        return None if direction == "to_client" and at == step and (kind, k) in kinds else datagram
+    return fault
+
+
+ACK, NTF, DAT = PduType.RSP_ACK, PduType.NTF_STATE_CHANGED, PduType.DAT_INPUT_OUTPUT
+PIPELINE_FAULTS = {  # name: (relay options, master's retransmissions, missing outputs, slave's NACKs, its re-answers)
+    "do_step lost": (dict(to_server=Faults(types={PduType.STC_DO_STEP}, drop_at={5})), 2, 0, 1, 0),
+    "send_outputs lost": (dict(to_server=Faults(types={PduType.STC_SEND_OUTPUTS}, drop_at={5})), 1, 0, 0, 0),
+    "do_step and send_outputs swapped": (dict(to_server=Faults(types={PduType.STC_DO_STEP}, reorder_at={5})),
+                                         1, 0, 1, 0),
+    "do_step duplicated": (dict(to_server=Faults(types={PduType.STC_DO_STEP}, duplicate_at={5})), 0, 0, 0, 1),
+    "the step's ACKs and NTFs lost": (dict(fault=_drop_at_step(5, {(ACK, 0), (ACK, 1), (NTF, 0), (NTF, 1)})),
+                                      0, 0, 0, 0),
+    "send_outputs' ACK and the outputs lost": (dict(fault=_drop_at_step(5, {(ACK, 1), (DAT, 0)})), 2, 1, 0, 2),
+}
+
+
+@pytest.mark.parametrize("case", PIPELINE_FAULTS)
+def test_pipelined_step_recovers_from_lost_reordered_and_duplicated_control_pdus_executing_each_step_once(
+        case, wheel_soil, tmp_path):
+    wheel, soil = wheel_soil
+    relay_options, retransmissions, missing, nacks, answered_again = PIPELINE_FAULTS[case]
+    n = 12
+    reference = reference_results(wheel, soil, n)
+    tier = CountingBekker()
+    with served(tmp_path, wheel, soil, slave=tier) as (server, description):
+        with StepRelay(("127.0.0.1", server.port), **relay_options) as relay:
+            slave = dcp_slave(description, relay.address, retry_interval_s=0.02)
+            results = step_remote(slave, wheel, soil, n)
+        counters = dict(server.counters)
+    assert sum(relay.dropped.values()) + sum(relay.reordered.values()) + sum(relay.duplicated.values()) >= 1
+    for k in range(n):
+        expected = results[k - 1] if k == 5 and missing else reference[k]
+        assert np.array_equal(results[k], expected), f"step {k}"
+    assert tier.steps == n and counters["data_out"] == n  # each do_step and send_outputs executed once
+    figures = slave.run_figures()
+    assert (figures["retransmissions"], figures["missing_outputs"]) == (retransmissions, missing)
+    assert (counters["nacks"], counters["retransmissions"]) == (nacks, answered_again)
+
+
+def test_another_nack_of_a_pipelined_step_stops_the_run_naming_request_and_error(wheel_soil, tmp_path):
+    wheel, soil = wheel_soil
+
+    def wrong_state(direction, step, kind, k, datagram):  # step 3's do_step claims the slave is COMPUTED
+        if direction == "to_server" and step == 3 and kind == PduType.STC_DO_STEP:
+            return datagram[:4] + bytes([13]) + datagram[5:]
+        return datagram
+
+    with served(tmp_path, wheel, soil) as (server, description):
+        with StepRelay(("127.0.0.1", server.port), wrong_state) as relay:
+            port = relay.address[1]
+            slave = dcp_slave(description, relay.address, retry_interval_s=0.02)
+            with pytest.raises(SimulationError) as failure:
+                step_remote(slave, wheel, soil, 6)
+    assert str(failure.value) == (f"remote slave of wheel 'front' at 127.0.0.1:{port}: STC_do_step "
+                                  f"refused with INVALID_STATE_ID at t=0.003 s")
+
+
+class FailingBekker(BekkerSlave):
+    def do_step(self, step):
+        if step.t_s > 0.0025:
+            raise RuntimeError("sensor cable unplugged")
+        return super().do_step(step)
+
+
+def test_a_served_slave_failing_its_step_makes_the_remote_slave_unavailable_naming_the_state(wheel_soil, tmp_path):
+    wheel, soil = wheel_soil
+    with served(tmp_path, wheel, soil, slave=FailingBekker()) as (server, description):
+        slave = dcp_slave(description, retry_interval_s=0.02)
+        with pytest.raises(SlaveUnavailable) as failure:
+            step_remote(slave, wheel, soil, 6)
+        last_error = server.last_error
+    assert str(failure.value) == (f"remote slave of wheel 'front' at 127.0.0.1:{server.port}: the slave is in "
+                                  f"ERROR_RESOLVED after STC_do_step at t=0.003 s")
+    assert "sensor cable unplugged" in last_error
 
 
 # -- faults -----------------------------------------------------------------------------------------------------

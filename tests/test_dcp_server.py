@@ -279,6 +279,49 @@ def test_retransmitted_request_gets_the_same_response_and_is_not_executed_again(
     assert outputs[7] == 1.0 and outputs[0] == 0.5
 
 
+def test_the_last_eight_acknowledged_requests_are_answered_again_unexecuted_a_nacked_one_is_executed(master_of):
+    with served(EchoSlave) as server:
+        master = master_of(server)
+        _echo_session(master)
+        do_step = lambda seq: dcp.encode(dcp.DoStep(seq, 1, State.RUNNING, 1))  # noqa: E731
+        send_outputs = lambda seq: dcp.encode(dcp.SendOutputs(seq, 1, State.COMPUTED))  # noqa: E731
+        # a pipelined step: inputs, do_step(s), send_outputs(s + 1) back to back
+        s = master.seq + 1
+        master.seq += 2
+        master.send_inputs(_inputs(0.5, 0.0))
+        master.send(do_step(s))
+        master.send(send_outputs(s + 1))
+        assert [type(r) for r in master.replies_until_in_step()] == [dcp.Ack, dcp.StateChanged, dcp.Ack, dcp.Data,
+                                                                      dcp.StateChanged]
+        # do_step(s) again, behind its send_outputs and an INF_state: the same ACK, not stepped again
+        master.send(do_step(s))
+        assert master.receive() == dcp.Ack(s, 1)
+        assert master.nothing_arrives()
+        # the next step's send_outputs ahead of its do_step (its do_step lost or late): NACKed, not kept ...
+        s = master.seq + 1
+        master.seq += 2
+        master.send_inputs(_inputs(0.7, 0.001))
+        master.send(send_outputs(s + 1))
+        assert master.receive() == dcp.Nack(s + 1, 1, ErrorCode.PDU_NOT_ALLOWED_IN_THIS_STATE, s + 2)
+        master.send(do_step(s))
+        assert master.receive() == dcp.Ack(s, 1)
+        master.notified(State.COMPUTED)
+        # ... so that the same send_outputs sent again is executed
+        master.send(send_outputs(s + 1))
+        assert master.receive() == dcp.Ack(s + 1, 1)
+        outputs = np.frombuffer(master.receive().payload, "<f8")
+        master.notified(State.RUNNING)
+        # eight acknowledged requests later do_step(s) is no longer a retransmission: a new step
+        for _ in range(7):
+            master.request(dcp.InfState)
+        master.send(do_step(s))
+        assert master.receive() == dcp.Ack(s, 1)
+        master.notified(State.COMPUTED)
+        counters = dict(server.counters)
+    assert outputs[0] == 0.7 and outputs[7] == 2.0  # the second step's inputs, the slave's second step
+    assert counters["retransmissions"] == 1 and counters["nacks"] == 1 and counters["data_out"] == 2
+
+
 def test_request_in_the_wrong_state_is_nacked(master_of):
     with served(EchoSlave) as server:
         master = master_of(server)
