@@ -24,7 +24,9 @@ for the integer count n of time resolutions stepped). A request whose seq is amo
 master got acknowledged (RSP_ack, RSP_state_ack, RSP_error_ack) is a retransmission: its response is sent again
 and nothing is executed. A NACKed request is not remembered: sent again, it is executed then (the master
 pipelines STC_do_step and STC_send_outputs; a send_outputs NACKed because its do_step was lost or came behind it
-is executed when it comes again after the do_step). Data sequence ids are checked
+is executed when it comes again after the do_step). Every datagram waiting is handled before the responses to
+them go out, together and in order (a pipelined step's three datagrams: one wake-up of the master for its five
+responses ACK, NTF COMPUTED, ACK, Data(outputs), NTF RUNNING). Data sequence ids are checked
 (`counters`: lost, duplicated, reordered; a step without a new input counts as missing_inputs and uses the
 last one).
 
