@@ -11,9 +11,9 @@ Session (design "Session protocol"; one connected UDP socket, slave id 1, data i
     setup:       STC_register(op mode, uuid)                               ALIVE -> CONFIGURATION
     first step:  CFG_time_res, CFG_steps, CFG_input*, CFG_output*, CFG_parameter*, network information,
                  STC_prepare (-> PREPARED), STC_configure (-> CONFIGURED), STC_run (-> SYNCHRONIZED), STC_run
-    NRT step n:  Data(1, n), STC_do_step(s), STC_send_outputs(s + 1) sent back to back (pipelined); the slave
-                 answers ACK(s), NTF COMPUTED, ACK(s + 1), Data(2, n), NTF RUNNING; the master waits for
-                 Data(2, n) only, taking ACKs and NTFs as they come (one wake-up each way)
+    NRT step n:  Data(1, n), STC_do_step(s), STC_send_outputs(s + 1) in one burst (pipelined: one sendmmsg);
+                 the slave answers ACK(s), NTF COMPUTED, ACK(s + 1), Data(2, n), NTF RUNNING, together; the
+                 master waits for Data(2, n) only, taking ACKs and NTFs as they come
     SRT step n:  Data(1, n) ; the newest Data(2) the slave sent on its own clock
     end:         STC_stop (-> STOPPED), STC_deregister (best effort within timeout_s)
 
