@@ -10,7 +10,6 @@ import dataclasses
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -27,7 +26,7 @@ from contact_slaves.bekker import BekkerSlave
 from cosim.contract import ContactPlane, StepInput, WheelState
 from cosim.dcp.description import canonical_description, read_slave_description, write_slave_description
 from cosim.dcp.pdu import PduType, encode, SourceNetworkInformation, decode
-from cosim.dcp.remote import Burst, DataSequence, DcpSlave, time_resolution
+from cosim.dcp.remote import DataSequence, DcpSlave, time_resolution
 from cosim.dcp.server import DcpSlaveServer
 from cosim.errors import ConfigError, SimulationError, SlaveUnavailable
 from cosim_app.config import parse_scenario
@@ -540,39 +539,3 @@ def test_time_resolution_is_the_step_as_a_fraction_or_one_the_slave_offers():
     with pytest.raises(ValueError, match="divides the communication step 0.0015 s"):
         time_resolution(0.0015, ((1, 1000),))
 
-
-class _WrappedSocket:
-    """Not a socket.socket: what a test or benchmark wraps a session's socket in."""
-
-    def __init__(self, sock):
-        self.sock, self.sent = sock, 0
-
-    def sendmsg(self, parts):
-        self.sent += 1
-        return self.sock.sendmsg(parts)
-
-
-def test_burst_sends_its_datagrams_in_order_with_the_buffers_contents_of_the_moment():
-    receiver = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    receiver.bind(("127.0.0.1", 0))
-    receiver.settimeout(2.0)
-    sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sender.connect(receiver.getsockname())
-    header, values, request = bytearray(b"\xf0\x00\x00"), np.array([1.5, -2.0]), bytearray(b"\x07\x01\x00")
-    burst = Burst(((header, values), (request,)))
-    try:
-        burst.send(sender)
-        header[1], values[1], request[1] = 1, 4.25, 2  # changed in place: the next burst sends them
-        wrapped = _WrappedSocket(sender)
-        burst.send(wrapped)
-        received = [receiver.recv(100) for _ in range(4)]
-        assert received == [b"\xf0\x00\x00" + np.array([1.5, -2.0]).tobytes(), b"\x07\x01\x00",
-                            b"\xf0\x01\x00" + np.array([1.5, 4.25]).tobytes(), b"\x07\x02\x00"]
-        assert wrapped.sent == 2
-        receiver.close()  # ICMP port unreachable: reported on a later send
-        with pytest.raises(ConnectionRefusedError):
-            for _ in range(3):
-                burst.send(sender)
-                time.sleep(0.01)
-    finally:
-        sender.close()

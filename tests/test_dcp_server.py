@@ -322,37 +322,6 @@ def test_the_last_eight_acknowledged_requests_are_answered_again_unexecuted_a_na
     assert counters["retransmissions"] == 1 and counters["nacks"] == 1 and counters["data_out"] == 2
 
 
-def test_datagrams_waiting_together_are_handled_at_one_wake_up_and_answered_together_in_order(master_of):
-    server = DcpSlaveServer(EchoSlave, WHEEL, SOIL, _description(EchoSlave()))
-    thread = threading.Thread(target=server.serve_forever, args=(0.01,), daemon=True)
-    thread.start()
-    try:
-        master = master_of(server)
-        _echo_session(master)
-        server.stop.set()
-        thread.join(5)
-        handled, receive = [], server._receive
-
-        def receive_noting_what_the_master_has(size, address):  # the responses must wait for the last one
-            handled.append(len(master.drain()))
-            receive(size, address)
-
-        server._receive = receive_noting_what_the_master_has
-        s = master.seq + 1
-        master.send_inputs(_inputs(0.5, 0.0))
-        master.send(dcp.encode(dcp.DoStep(s, 1, State.RUNNING, 1)))
-        master.send(dcp.encode(dcp.SendOutputs(s + 1, 1, State.COMPUTED)))
-        time.sleep(0.05)
-        assert server.serve_once(1.0)
-        replies = [master.receive() for _ in range(5)]
-        assert not server.serve_once(0.01)
-    finally:
-        server.close()
-    assert handled == [0, 0, 0]
-    assert replies[:3] == [dcp.Ack(s, 1), dcp.StateChanged(1, State.COMPUTED), dcp.Ack(s + 1, 1)]
-    assert isinstance(replies[3], dcp.Data) and replies[4] == dcp.StateChanged(1, State.RUNNING)
-
-
 def test_request_in_the_wrong_state_is_nacked(master_of):
     with served(EchoSlave) as server:
         master = master_of(server)

@@ -11,9 +11,9 @@ Session (design "Session protocol"; one connected UDP socket, slave id 1, data i
     setup:       STC_register(op mode, uuid)                               ALIVE -> CONFIGURATION
     first step:  CFG_time_res, CFG_steps, CFG_input*, CFG_output*, CFG_parameter*, network information,
                  STC_prepare (-> PREPARED), STC_configure (-> CONFIGURED), STC_run (-> SYNCHRONIZED), STC_run
-    NRT step n:  Data(1, n), STC_do_step(s), STC_send_outputs(s + 1) in one burst (pipelined: one sendmmsg);
-                 the slave answers ACK(s), NTF COMPUTED, ACK(s + 1), Data(2, n), NTF RUNNING, together; the
-                 master waits for Data(2, n) only, taking ACKs and NTFs as they come
+    NRT step n:  Data(1, n), STC_do_step(s), STC_send_outputs(s + 1) sent back to back (pipelined); the slave
+                 answers ACK(s), NTF COMPUTED, ACK(s + 1), Data(2, n), NTF RUNNING; the master waits for
+                 Data(2, n) only, taking ACKs and NTFs as they come
     SRT step n:  Data(1, n) ; the newest Data(2) the slave sent on its own clock
     end:         STC_stop (-> STOPPED), STC_deregister (best effort within timeout_s)
 
@@ -34,8 +34,6 @@ executed when it comes again. A NACK PDU_NOT_ALLOWED_IN_THIS_STATE of the pipeli
 from __future__ import annotations
 
 import array
-import ctypes
-import errno
 import ipaddress
 import logging
 import math
@@ -195,71 +193,6 @@ class DataSequence:
         return False
 
 
-# -- several datagrams in one system call ----------------------------------------------------------------------
-class _IoVec(ctypes.Structure):
-    _fields_ = [("base", ctypes.c_void_p), ("length", ctypes.c_size_t)]
-
-
-class _MsgHdr(ctypes.Structure):
-    _fields_ = [("name", ctypes.c_void_p), ("name_length", ctypes.c_uint32), ("iov", ctypes.POINTER(_IoVec)),
-                ("iov_length", ctypes.c_size_t), ("control", ctypes.c_void_p), ("control_length", ctypes.c_size_t),
-                ("flags", ctypes.c_int)]
-
-
-class _MMsgHdr(ctypes.Structure):
-    _fields_ = [("header", _MsgHdr), ("length", ctypes.c_uint)]
-
-
-def _libc_sendmmsg():
-    try:
-        call = ctypes.CDLL(None, use_errno=True).sendmmsg
-    except (OSError, AttributeError):  # not Linux
-        return None
-    call.argtypes = (ctypes.c_int, ctypes.POINTER(_MMsgHdr), ctypes.c_uint, ctypes.c_int)
-    call.restype = ctypes.c_int
-    return call
-
-
-_SENDMMSG = _libc_sendmmsg()
-
-
-class Burst:
-    """Datagrams (each gathered from buffers fixed here, their contents changed in place) sent on a connected
-    socket by one sendmmsg (Linux): the slave cannot be woken, and scheduled in ahead of the sender, between
-    them. Without sendmmsg, or on another socket object (a test's wrapper), one sendmsg each."""
-
-    def __init__(self, datagrams):
-        self.datagrams = tuple(tuple(parts) for parts in datagrams)
-        self._keep = []  # the ctypes views of the buffers, alive as long as the burst
-        iovecs = [[_IoVec(self._address(part), memoryview(part).nbytes) for part in parts]
-                  for parts in self.datagrams]
-        self._iovecs = [(_IoVec * len(vecs))(*vecs) for vecs in iovecs]
-        self._messages = (_MMsgHdr * len(iovecs))()
-        for message, vecs in zip(self._messages, self._iovecs):
-            message.header.iov, message.header.iov_length = ctypes.cast(vecs, ctypes.POINTER(_IoVec)), len(vecs)
-
-    def _address(self, buffer) -> int:
-        view = (ctypes.c_char * memoryview(buffer).nbytes).from_buffer(buffer)
-        self._keep.append(view)
-        return ctypes.addressof(view)
-
-    def send(self, sock) -> None:
-        """All its datagrams, in order (OSError as socket.send raises it)."""
-        if _SENDMMSG is None or type(sock) is not socket.socket:
-            for parts in self.datagrams:
-                sock.sendmsg(parts)
-            return
-        first, count = 0, len(self.datagrams)
-        while first < count:
-            sent = _SENDMMSG(sock.fileno(), ctypes.byref(self._messages[first]), count - first, 0)
-            if sent < 0:
-                code = ctypes.get_errno()
-                if code == errno.EINTR:
-                    continue
-                raise OSError(code, f"sendmmsg: {errno.errorcode.get(code, code)}")
-            first += sent
-
-
 # -- the session -----------------------------------------------------------------------------------------------
 _ACK, _NTF, _DAT = PduType.RSP_ACK.value, PduType.NTF_STATE_CHANGED.value, PduType.DAT_INPUT_OUTPUT.value
 _ACK_PDU = struct.Struct("<BBH")  # type, sender, resp_seq
@@ -398,12 +331,6 @@ class DcpSession:
         """One datagram gathered from ``parts`` (a header and a float64 array: no copy of the payload)."""
         try:
             self.sock.sendmsg(parts)
-        except ConnectionRefusedError:
-            raise self._refused(name, t_s) from None
-
-    def send_burst(self, burst: Burst, name: str, t_s: float | None) -> None:
-        try:
-            burst.send(self.sock)
         except ConnectionRefusedError:
             raise self._refused(name, t_s) from None
 
@@ -611,7 +538,6 @@ class DcpSlave(ContactSlave):
                            State.RUNNING)
         self._do_step = bytearray(pdu.encode(pdu.DoStep(0, SLAVE_ID, State.RUNNING, steps)))
         self._send_outputs = bytearray(pdu.encode(pdu.SendOutputs(0, SLAVE_ID, State.COMPUTED)))
-        self._step_burst = Burst((self._parts, (self._do_step,), (self._send_outputs,)))
         self.running = True
         self._last_output_at = perf_counter()
 
@@ -670,13 +596,12 @@ class DcpSlave(ContactSlave):
         _SEQ.pack_into(self._header, 1, self._data_seq)
         self._data_seq = (self._data_seq + 1) & _SEQ_MASK
         self._sent_at = perf_counter()
+        session.send_parts(self._parts, "Data (inputs)", t_s)
         if self.config.op_mode == "NRT":
             self._step_remote(session, t_s)
-        else:
-            session.send_parts(self._parts, "Data (inputs)", t_s)
 
     def _step_remote(self, session: DcpSession, t_s: float) -> None:
-        """Data(inputs), STC_do_step and STC_send_outputs in one burst: nothing waits in between (the slave is
+        """STC_do_step and STC_send_outputs right behind the inputs: nothing waits in between (the slave is
         RUNNING: the last step ended with its outputs, or with RUNNING told after they were lost)."""
         seq, outputs_seq = session.next_seq(), session.next_seq()
         _SEQ.pack_into(self._do_step, 1, seq)
@@ -685,7 +610,8 @@ class DcpSlave(ContactSlave):
         self._step_open = True
         self._retry_at = self._sent_at + self.config.retry_interval_s
         self._give_up_at = self._sent_at + self.config.timeout_s
-        session.send_burst(self._step_burst, "STC_do_step", t_s)
+        session.send(self._do_step, "STC_do_step", t_s)
+        session.send(self._send_outputs, "STC_send_outputs", t_s)
 
     def _settle_open_step(self, session: DcpSession) -> None:
         """The last step missed its deadline (its outputs held, counted): settled before the next one is sent,

@@ -24,9 +24,7 @@ for the integer count n of time resolutions stepped). A request whose seq is amo
 master got acknowledged (RSP_ack, RSP_state_ack, RSP_error_ack) is a retransmission: its response is sent again
 and nothing is executed. A NACKed request is not remembered: sent again, it is executed then (the master
 pipelines STC_do_step and STC_send_outputs; a send_outputs NACKed because its do_step was lost or came behind it
-is executed when it comes again after the do_step). Every datagram waiting is handled before the responses to
-them go out, together and in order (a pipelined step's three datagrams: one wake-up of the master for its five
-responses ACK, NTF COMPUTED, ACK, Data(outputs), NTF RUNNING). Data sequence ids are checked
+is executed when it comes again after the do_step). Data sequence ids are checked
 (`counters`: lost, duplicated, reordered; a step without a new input counts as missing_inputs and uses the
 last one).
 
@@ -71,7 +69,6 @@ COUNTERS = ("datagrams", *OUTCOMES, "nacks", "lost", "missing_inputs", "data_out
 _SEQ_WINDOW = 64  # data seq ids remembered behind the newest: an old one seen again is a duplicate
 _ANSWERS_KEPT = 8  # acknowledged requests whose responses are kept for retransmissions (a pipelined step: 2)
 _NACK = PduType.RSP_NACK
-_DRAIN_MAX = 32  # datagrams handled per wake-up before the responses go out
 _DATA_STATES = frozenset((State.CONFIGURED, State.INITIALIZED, State.SYNCHRONIZING, State.SYNCHRONIZED,
                           State.RUNNING, State.COMPUTING, State.COMPUTED, State.SENDING_D))
 _STOPPABLE = frozenset((State.PREPARED, State.CONFIGURED, State.INITIALIZED, State.SYNCHRONIZED, State.RUNNING,
@@ -133,7 +130,6 @@ class DcpSlaveServer:
         self._view = memoryview(self._buffer)
         self._make_step_input()
         self._handlers = self._handler_table()
-        self._outbox = None  # the responses held while waiting datagrams are handled
         self._do_step_request, self._send_outputs_request = _DoStep(), _SendOutputs()
         self._master = self._slave = self._clock = None
         self._answered, self._answers = None, {}  # the address the kept responses went to; seq -> response
@@ -151,8 +147,7 @@ class DcpSlaveServer:
             self.serve_once(poll_s)
 
     def serve_once(self, timeout_s: float | None = None) -> bool:
-        """Handle the datagrams waiting (the first awaited at most ``timeout_s``) or, in SRT, one due step; False
-        if nothing came."""
+        """Handle one datagram or, in SRT, one due step, waiting at most ``timeout_s``; False if nothing came."""
         if self._clock is not None:
             wait_s = self._clock.due_s - time.perf_counter()
             if wait_s <= 0.0:
@@ -161,37 +156,12 @@ class DcpSlaveServer:
             timeout_s = wait_s if timeout_s is None else min(timeout_s, wait_s)
         if not select.select((self.sock,), (), (), timeout_s)[0]:
             return False
-        self._outbox = []
         try:
-            return self._drain()
-        finally:
-            outbox, self._outbox = self._outbox, None
-            for datagram, address in outbox:
-                self.sock.sendto(datagram, address)
-
-    def _drain(self) -> bool:
-        """The datagrams waiting, handled one after the other (at most _DRAIN_MAX; in SRT until a step is due);
-        their responses sent together after them, so that the master wakes once for a pipelined step."""
-        handled = False
-        for _ in range(_DRAIN_MAX):
-            try:
-                size, address = self.sock.recvfrom_into(self._buffer)
-            except BlockingIOError:
-                break
-            except ConnectionError:  # an ICMP error of an earlier send
-                continue
-            self._receive(size, address)
-            handled = True
-            if self._clock is not None and self._clock.due_s <= time.perf_counter():
-                break
-        return handled
-
-    def _sendto(self, datagram, address) -> None:
-        """Sent at once, or, while datagrams are drained, held (a copy) until they all are."""
-        if self._outbox is None:
-            self.sock.sendto(datagram, address)
-        else:
-            self._outbox.append((bytes(datagram), address))
+            size, address = self.sock.recvfrom_into(self._buffer)
+        except (BlockingIOError, ConnectionError):  # woken for nothing; an ICMP error of an earlier send
+            return False
+        self._receive(size, address)
+        return True
 
     def close(self) -> None:
         """Stop serving, end a live slave, close the socket (call once serve_forever has returned)."""
@@ -283,7 +253,7 @@ class DcpSlaveServer:
             self.counters["unexpected"] += 1
         elif address == self._answered and request.seq in self._answers:
             self.counters["retransmissions"] += 1
-            self._sendto(self._answers[request.seq], address)
+            self.sock.sendto(self._answers[request.seq], address)
         elif self._master is not None and address != self._master:
             self.counters["foreign"] += 1
             self._send_nack(request.seq, ErrorCode.PDU_NOT_ALLOWED_IN_THIS_STATE, address)
@@ -305,7 +275,7 @@ class DcpSlaveServer:
                 response = self._nack(request.seq, refused.code)
         if response[0] != _NACK and (address == self._master or self._master is None):  # deregister: its last
             self._keep_answer(address, request.seq, response)
-        self._sendto(response, address)
+        self.sock.sendto(response, address)
         if then is not None:
             then()
 
@@ -325,7 +295,7 @@ class DcpSlaveServer:
         return dcp.encode(dcp.Nack(seq, SLAVE_ID, code, (seq + 1) & 0xFFFF))
 
     def _send_nack(self, seq: int, code: ErrorCode, address) -> None:
-        self._sendto(self._nack(seq, code), address)
+        self.sock.sendto(self._nack(seq, code), address)
 
     def _nack_unreadable(self, code: ErrorCode, type_id, seq, address) -> None:
         """A NACK for a request that could not be decoded, when its seq was readable and the registered master
@@ -340,7 +310,7 @@ class DcpSlaveServer:
     def _enter(self, state: State) -> None:
         """A transition the slave makes itself: notified to the master."""
         self.state = state
-        self._sendto(_NTF[state], self._master)
+        self.sock.sendto(_NTF[state], self._master)
 
     def _handler_table(self) -> dict:
         """Request class -> (handler, the states it is allowed in; None: every state)."""
@@ -632,7 +602,7 @@ class DcpSlaveServer:
         datagram = self._output_datagram
         dcp.DATA_HEADER.pack_into(datagram, 0, PduType.DAT_INPUT_OUTPUT, self._output_seq, self._output_id or 0)
         np.take(self._outputs, self._output_index, out=self._output_payload)
-        self._sendto(datagram, self._target or self._master)
+        self.sock.sendto(datagram, self._target or self._master)
         self._output_seq = (self._output_seq + 1) & 0xFFFF
         self.counters["data_out"] += 1
 
