@@ -32,9 +32,10 @@ description it writes) and, for comparison, by a DcpSlaveServer on a thread of t
    steps; goal <= DEADLINE_MISS_GOAL), lateness p50/p99/max, reply misses and held wrenches, the master's
    lost/duplicated/reordered outputs and missing outputs; the lateness per tenth of the steps (does it drift?)
    from the orchestrator's lateness array; wall/sim, the master's and the server's cpu/sim over steps 1..N-1.
+   Then the same real-time run with both wheels in process: the deadline misses the machine alone gives.
 The machine line and the load average at the start and the end come first; every verdict is this run's.
 Usage: python benchmarks/bench_remote.py [--steps N] [--repeats R] [--end-time S] [--srt-time S]
-       [--deadline-policy P] [--json FILE]
+       [--deadline-policy P] [--sections 1 2 3] [--json FILE]
 """
 from __future__ import annotations
 
@@ -508,18 +509,31 @@ def srt_run(args, tmp: Path) -> dict:
         server0 = served.cpu_s()
         summary = run_scenario(scenario, tmp / "srt", progress=False, extra_observers=(watch,))
         server1 = served.cpu_s()
+    result = srt_figures(args, scenario, summary, watch, built)
+    result.update(server_cpu_per_sim=None if server0 is None or server1 is None or not summary["simulated_time_s"]
+                  else (server1 - server0) / summary["simulated_time_s"],
+                  remote=summary["wheels"]["front"].get("remote"), server_said=served.last_words)
+    return result
+
+
+def srt_reference_run(args, tmp: Path) -> dict:
+    """The same real-time run with both wheels in process: what the machine alone costs in deadline misses."""
+    with orchestrator_captured() as built:
+        scenario = parsed(realtime(rover_data(args.srt_time), args.deadline_policy))
+        watch = _Stopwatch(scenario.simulation.n_steps)
+        summary = run_scenario(scenario, tmp / "srt_in_process", progress=False, extra_observers=(watch,))
+    return srt_figures(args, scenario, summary, watch, built)
+
+
+def srt_figures(args, scenario, summary, watch, built) -> dict:
     figures = summary["realtime"] or {}
     steps, misses = figures.get("steps") or 0, figures.get("deadline_misses")
     share = misses / steps if steps and misses is not None else None
-    simulated = summary["simulated_time_s"]
     wall, cpu = watch.per_sim(scenario.simulation.communication_step_s) if len(watch.marks) == 2 else (None, None)
     return {"simulated_s": args.srt_time, "terrain_x_range_m": list(scenario.terrain.x_range_m),
             "status": summary["status"], "error": summary["error"], "steps_done": summary["steps"],
             "wall_per_sim": wall, "cpu_per_sim": cpu,
-            "server_cpu_per_sim": None if server0 is None or server1 is None or not simulated
-            else (server1 - server0) / simulated,
             "realtime": figures, "lateness_profile": lateness_profile(built[0].lateness_s) if built else [],
-            "remote": summary["wheels"]["front"].get("remote"), "server_said": served.last_words,
             "deadline_miss_share": share,
             "goal": {"miss_share_at_most": DEADLINE_MISS_GOAL, "measured": share,
                      "met": share is not None and share <= DEADLINE_MISS_GOAL and summary["status"] == "ok"}}
@@ -587,6 +601,13 @@ def print_srt(r: dict) -> None:
         print(f"  reply misses {f['reply_misses']}, held wrenches {f['held']}")
         print("  lateness per tenth of the steps (from step: p50 / max us, misses): " + ", ".join(
             f"{p['from_step']}: {p['p50_us']:.0f} / {p['max_us']:.0f}, {p['misses']}" for p in r["lateness_profile"]))
+    reference = r.get("in_process")
+    if reference and reference["realtime"]:
+        f, share = reference["realtime"], reference["deadline_miss_share"]
+        print(f"  the same real-time run with both wheels in process: deadline misses {f['deadline_misses']} "
+              f"({share * 100:.3f} %), lateness p50 {f['lateness_p50_s'] * 1e6:.1f} us, p99 "
+              f"{f['lateness_p99_s'] * 1e6:.1f} us, max {f['lateness_max_s'] * 1e6:.1f} us; per tenth: " + ", ".join(
+                  f"{p['from_step']}: {p['misses']}" for p in reference["lateness_profile"]))
     remote = r["remote"]
     if remote:
         print(f"  outputs at the master: lost {remote['lost']}, duplicated {remote['duplicated']}, reordered "
@@ -609,18 +630,24 @@ def main(argv=None) -> int:
     parser.add_argument("--srt-time", type=float, default=60.0, help="simulated seconds of the SRT run; 0 skips it")
     parser.add_argument("--deadline-policy", choices=DEADLINE_POLICIES, default="hold_last_wrench",
                         help="simulation.realtime.deadline_policy of the SRT run")
+    parser.add_argument("--sections", type=int, nargs="+", choices=(1, 2, 3), default=(1, 2, 3),
+                        help="which parts to measure (default: all)")
     parser.add_argument("--json", type=Path, help="also write the figures here")
     args = parser.parse_args(argv)
     result = {"machine": machine(), "load_average_1_5_15_min": {"start": load_average()}}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        result["round_trip"] = round_trips(args, tmp)
-        result["rover"] = rover_costs(args, tmp)
-        result["srt"] = srt_run(args, tmp) if args.srt_time > 0 else None
+        result["round_trip"] = round_trips(args, tmp) if 1 in args.sections else None
+        result["rover"] = rover_costs(args, tmp) if 2 in args.sections else None
+        result["srt"] = srt_run(args, tmp) if args.srt_time > 0 and 3 in args.sections else None
+        if result["srt"] is not None:
+            result["srt"]["in_process"] = srt_reference_run(args, tmp)
     result["load_average_1_5_15_min"]["end"] = load_average()
     print_machine(result)
-    print_round_trips(result["round_trip"])
-    print_rover_costs(result["rover"])
+    if result["round_trip"] is not None:
+        print_round_trips(result["round_trip"])
+    if result["rover"] is not None:
+        print_rover_costs(result["rover"])
     if result["srt"] is not None:
         print_srt(result["srt"])
     if args.json:
