@@ -183,6 +183,10 @@ class FixedStepOrchestrator:
         self._check_on_terrain(states, t)
         h = self.step_s
         results = [step(t, h, state) for step, state in zip(self._steps, states)]
+        self._close_step(n, states, results)
+
+    def _close_step(self, n: int, states, results) -> None:
+        """After every slave stepped: the terrain committed, the wrenches applied, the observers due called."""
         self.terrain.commit()
         self.committed_step = n
         self.master.apply_wrenches([r.wrench for r in results])

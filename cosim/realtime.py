@@ -32,7 +32,6 @@ slaves gives the plain run's results bit for bit.
 """
 from __future__ import annotations
 
-import gc
 import logging
 import time
 from dataclasses import dataclass
@@ -42,7 +41,7 @@ import numpy as np
 
 from .errors import SimulationError, SlaveUnavailable
 from .interrupt import PENDING
-from .orchestrator import GC_EVERY_STEPS, FixedStepOrchestrator
+from .orchestrator import FixedStepOrchestrator
 from .slave import SlaveProxy
 
 DEADLINE_POLICIES = ("warn", "hold_last_wrench", "abort")
@@ -123,15 +122,7 @@ class RealTimeOrchestrator(FixedStepOrchestrator):
         states = self.master.wheel_states(t)
         self._check_on_terrain(states, t)
         results = self._step_slaves(t, states, slot_s + self.reply_budget_s, begun_s + self.reply_budget_s)
-        self.terrain.commit()
-        self.committed_step = n
-        self.master.apply_wrenches([r.wrench for r in results])
-        if n == self._schedule.next_due:
-            self._observe(n, states, results)
-        if n % GC_EVERY_STEPS == 0:
-            gc.collect(0)
-        self.last_results = results
-        self.steps_done = n + 1
+        self._close_step(n, states, results)
 
     def _slot_start(self, n: int) -> float:
         """Step n's slot start; notes the lateness of step n-1, whose work has just ended."""
