@@ -221,6 +221,26 @@ def test_nrt_session_register_to_deregister_and_outputs_equal_the_tiers_own_step
     assert counters["missing_inputs"] == counters["lost"] == counters["nacks"] == 0
 
 
+def test_the_optional_initialization_returns_to_configured_and_the_session_runs_on(master_of):
+    """DCP's optional initialisation: STC_initialize -> INITIALIZED, STC_send_outputs -> SENDING_I, the outputs,
+    CONFIGURED; the run then starts as without it."""
+    expected = _own_step(BekkerSlave(BekkerParameters()), 0.25, 0.001)
+    with served() as server:
+        master = master_of(server)
+        inputs, outputs = _names(server.description, "input"), _names(server.description, "output")
+        master.configure(inputs, outputs)
+        master.ack(dcp.Initialize, State.CONFIGURED)
+        master.notified(State.INITIALIZED)
+        master.ack(dcp.SendOutputs, State.INITIALIZED)
+        data = master.receive()
+        assert isinstance(data, dcp.Data) and data.data_id == 2 and len(data.payload) == 8 * len(outputs)
+        master.notified(State.CONFIGURED)
+        master.run()
+        step = master.step(np.concatenate(([0.25], STATE, PLANE)))
+        master.finish()
+    assert step.tobytes() == expected.tobytes()
+
+
 class EchoSlave(ContactSlave):
     """Force = the wheel position, torque = its velocity; diagnostics: the step's time and the steps taken."""
 
