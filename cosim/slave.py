@@ -175,6 +175,7 @@ class SlaveProxy:
         """The slave's step at t_s: serve its terrain, step it, check and stage its result.
 
         The StepInput is the same object every step (valid during the call: a slave keeps copies, not it)."""
+        # inline, not _served_input + _take: the per-step hot path (two calls cost about 1 us of a 15 us step)
         if self.phase != _STARTED:
             self._require("do_step", _STARTED)
         step = self._input
@@ -186,6 +187,22 @@ class SlaveProxy:
             self._stage(result.terrain_changes, step.window, t_s)
         return result
 
+    def _served_input(self, call: str, t_s: float, step_s: float, state: WheelState) -> StepInput:
+        """The StepInput of the step at t_s, its terrain served (``call`` names the step call in order errors)."""
+        if self.phase != _STARTED:
+            self._require(call, _STARTED)
+        step = self._input
+        step.t_s, step.step_s, step.state = t_s, step_s, state
+        self._serve(step, state)
+        return step
+
+    def _take(self, result: StepResult) -> None:
+        """The slave's result for the current StepInput checked, its terrain changes staged."""
+        step = self._input
+        self._check(result, step.t_s)
+        if result.terrain_changes:
+            self._stage(result.terrain_changes, step.window, step.t_s)
+
     @property
     def two_phase(self) -> bool:
         """Whether the slave offers two-phase stepping (``send_step`` and ``receive_step``): a real-time run
@@ -194,22 +211,14 @@ class SlaveProxy:
 
     def begin_step(self, t_s: float, step_s: float, state: WheelState) -> None:
         """Two-phase stepping, first half: serve the slave its terrain and send it the step at t_s."""
-        if self.phase != _STARTED:
-            self._require("begin_step", _STARTED)
-        step = self._input
-        step.t_s, step.step_s, step.state = t_s, step_s, state
-        self._serve(step, state)
-        self.slave.send_step(step)
+        self.slave.send_step(self._served_input("begin_step", t_s, step_s, state))
 
     def finish_step(self, deadline_s: float) -> StepResult | None:
         """Two-phase stepping, second half: the slave's reply by ``deadline_s`` (time.perf_counter()), checked and
         staged; None if nothing newer arrived by then (the caller decides what the wheel gets)."""
         result = self.slave.receive_step(deadline_s)
         if result is not None:
-            step = self._input
-            self._check(result, step.t_s)
-            if result.terrain_changes:
-                self._stage(result.terrain_changes, step.window, step.t_s)
+            self._take(result)
         return result
 
     # -- terrain served ----------------------------------------------------------------------------------
