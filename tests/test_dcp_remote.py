@@ -26,7 +26,8 @@ from contact_slaves.bekker import BekkerSlave
 from cosim.contract import ContactPlane, StepInput, WheelState
 from cosim.dcp.description import canonical_description, read_slave_description, write_slave_description
 from cosim.dcp.pdu import PduType, encode, SourceNetworkInformation, decode
-from cosim.dcp.remote import DataSequence, DcpSlave, time_resolution
+from cosim.dcp.pdu import DataSequence
+from cosim.dcp.remote import DcpSlave, time_resolution
 from cosim.dcp.server import DcpSlaveServer
 from cosim.errors import ConfigError, SimulationError, SlaveUnavailable
 from cosim_app.config import parse_scenario

@@ -510,6 +510,53 @@ def seq_after(last: int, new: int) -> int:
     return ((new - last + 0x8000) & 0xFFFF) - 0x8000
 
 
+SEQUENCE_COUNTS = ("lost", "duplicated", "reordered")
+
+
+class DataSequence:
+    """The receiving end of one data id's Data PDUs (numbered 0, 1, .. mod 2**16): the newest seq, and which older
+    ones were seen (duplicates) or not (reordered); a seq after the newest by n > 1 counts n - 1 lost. The counts
+    go into ``counts`` (a dict with the SEQUENCE_COUNTS keys, e.g. a server's counters; by default its own)."""
+
+    __slots__ = ("last", "seen", "counts")
+
+    def __init__(self, counts: dict | None = None):
+        self.last = 0xFFFF  # the first PDU, seq 0, is next
+        self.seen = bytearray(0x10000)
+        self.counts = dict.fromkeys(SEQUENCE_COUNTS, 0) if counts is None else counts
+
+    def accept(self, seq: int) -> bool:
+        """True for a newer seq (then the newest); False for a duplicate or an older one (counted)."""
+        after = seq_after(self.last, seq)
+        if after >= 1:
+            if after > 1:
+                self.counts["lost"] += after - 1
+            seen, last = self.seen, self.last
+            for k in range(1, after + 1):  # marks half the ring ahead would be left from its previous lap
+                seen[(last + k + 0x8000) & 0xFFFF] = 0
+            seen[seq] = 1
+            self.last = seq
+            return True
+        if self.seen[seq]:
+            self.counts["duplicated"] += 1
+        else:
+            self.seen[seq] = 1
+            self.counts["reordered"] += 1
+        return False
+
+    @property
+    def lost(self) -> int:
+        return self.counts["lost"]
+
+    @property
+    def duplicated(self) -> int:
+        return self.counts["duplicated"]
+
+    @property
+    def reordered(self) -> int:
+        return self.counts["reordered"]
+
+
 # --- encode / decode ---------------------------------------------------------------------------------------------
 
 def encode(pdu) -> bytes:

@@ -53,7 +53,7 @@ from ..mapping import (MappingConfig, finish_outputs, input_plan, mapping_slave_
                        write_inputs)
 from ..slave import ContactSlave
 from . import pdu
-from .pdu import (DATA_HEADER, MAX_DATAGRAM_BYTES, DataType, OpMode, PduError, PduType, State, TransportProtocol,
+from .pdu import (DATA_HEADER, MAX_DATAGRAM_BYTES, DataSequence, DataType, OpMode, PduError, PduType, State, TransportProtocol,
                   seq_after)
 
 LOG = logging.getLogger("cosim.dcp")
@@ -160,37 +160,6 @@ def time_resolution(step_s: float, offered=()) -> tuple[int, int, int]:
             return numerator, denominator, int(steps)
     raise ValueError(f"no time resolution it offers ({', '.join(f'{n}/{d} s' for n, d in offered)}) divides "
                      f"the communication step {step_s:g} s")
-
-
-# -- data sequence ids -----------------------------------------------------------------------------------------
-class DataSequence:
-    """The receiving end of one data id: the newest seq, and which older ones were seen (duplicates) or not
-    (reordered), per design: a seq after the last by n > 1 counts n - 1 lost."""
-
-    __slots__ = ("last", "seen", "lost", "duplicated", "reordered")
-
-    def __init__(self):
-        self.last = _SEQ_MASK  # the first PDU, seq 0, is next
-        self.seen = bytearray(_SEQ_MASK + 1)
-        self.lost = self.duplicated = self.reordered = 0
-
-    def accept(self, seq: int) -> bool:
-        """True for a newer seq (then the newest); False for a duplicate or an older one (counted)."""
-        after = seq_after(self.last, seq)
-        if after >= 1:
-            self.lost += after - 1
-            seen, last = self.seen, self.last
-            for k in range(1, after + 1):  # marks half the ring ahead would be left from its previous lap
-                seen[(last + k + 0x8000) & _SEQ_MASK] = 0
-            seen[seq] = 1
-            self.last = seq
-            return True
-        if self.seen[seq]:
-            self.duplicated += 1
-        else:
-            self.seen[seq] = 1
-            self.reordered += 1
-        return False
 
 
 # -- the session -----------------------------------------------------------------------------------------------
@@ -409,7 +378,7 @@ class DcpSession:
             self.malformed += 1
         elif self.outputs.accept(seq):
             if self.closed_seq is not None and seq_after(self.closed_seq, seq) <= 0:
-                self.outputs.reordered += 1  # came after the notification the slave sends after it
+                self.outputs.counts["reordered"] += 1  # came after the notification the slave sends after it
             else:
                 self.incoming[:] = self._view[DATA_HEADER.size:size]
                 self.fresh = True

@@ -66,7 +66,6 @@ OUTCOMES = ("forbidden", "oversized", "malformed", "unexpected", "foreign", "req
             "data_in", "duplicated", "reordered")
 COUNTERS = ("datagrams", *OUTCOMES, "nacks", "lost", "missing_inputs", "data_out", "late_slots", "slave_errors")
 
-_SEQ_WINDOW = 64  # data seq ids remembered behind the newest: an old one seen again is a duplicate
 _ANSWERS_KEPT = 8  # acknowledged requests whose responses are kept for retransmissions (a pipelined step: 2)
 _NACK = PduType.RSP_NACK
 _DATA_STATES = frozenset((State.CONFIGURED, State.INITIALIZED, State.SYNCHRONIZING, State.SYNCHRONIZED,
@@ -198,31 +197,10 @@ class DcpSlaveServer:
             counters["unexpected"] += 1
         elif size != self._input_bytes:
             counters["malformed"] += 1
-        elif self._next_in_sequence(seq):
+        elif self._input_sequence.accept(seq):  # newer than the last taken; older ones dropped, counted
             np.put(self._inputs, self._input_index, self._input_payload)
             self._fresh_input = True
             counters["data_in"] += 1
-
-    def _next_in_sequence(self, seq: int) -> bool:
-        """Whether a Data PDU's seq is newer than the last one taken (lost ones in between counted); an older
-        one is dropped as duplicated (seen) or reordered (never seen)."""
-        if self._last_input_seq is None:
-            self._last_input_seq, self._seen_seqs = seq, 1
-            return True
-        ahead = dcp.seq_after(self._last_input_seq, seq)
-        if ahead >= 1:
-            self.counters["lost"] += ahead - 1
-            self._seen_seqs = ((self._seen_seqs << ahead) | 1) & ((1 << _SEQ_WINDOW) - 1)
-            self._last_input_seq = seq
-            return True
-        behind = -ahead
-        if behind < _SEQ_WINDOW and self._seen_seqs >> behind & 1:
-            self.counters["duplicated"] += 1
-        else:
-            self.counters["reordered"] += 1
-            if behind < _SEQ_WINDOW:
-                self._seen_seqs |= 1 << behind
-        return False
 
     # -- requests -------------------------------------------------------------------------------------------
     def _on_step_request(self, size: int, address) -> bool:
@@ -530,7 +508,8 @@ class DcpSlaveServer:
         """CONFIGURING: a fresh slave set up with the served wheel and soil."""
         self._slave = self._spare or self._new_slave()
         self._spare = None
-        self._output_seq, self._last_input_seq, self._fresh_input = 0, None, False
+        self._output_seq, self._fresh_input = 0, False
+        self._input_sequence = dcp.DataSequence(self.counters)  # the session's master numbers its inputs from 0
         self._ticks, self._error = 0, ErrorCode.NONE
         if self._slave_call("setup", self.wheel, self.soil):
             self._enter(State.CONFIGURED)
