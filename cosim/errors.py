@@ -45,3 +45,11 @@ class Interrupted(CosimError):
         self.signal_name, self.exit_code = signal_name, exit_code
         when = "" if t_s is None else f" at t={t_s:.6g} s"
         super().__init__(f"interrupted by {signal_name}{when}")
+
+
+class TimeLimitExceeded(Interrupted):
+    """A run stopped by a wall-clock time limit (``cosim.interrupt.time_limit``, e.g. a sweep case's)."""
+
+    def __init__(self, limit_s: float, t_s: float | None = None):
+        self.limit_s = limit_s
+        super().__init__(f"the time limit of {limit_s:g} s (wall clock)", 3, t_s)

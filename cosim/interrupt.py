@@ -6,13 +6,18 @@ orchestrator reads ``PENDING.signal_name`` once per communication step and raise
 plain Python, so the CSV is closed, the terrain saved and summary.json says ``interrupted``. A second
 signal before the run has acted on the first raises KeyboardInterrupt at once, so a hung run can still be
 stopped; once the run is saving its results, further signals are only noted.
+
+A wall-clock time limit (``time_limit``, a sweep case's) stops the runs of one thread the same way: a timer
+notes the limit for that thread, and the orchestrator's once-per-step check raises ``TimeLimitExceeded``.
+Per thread, because a Dask worker may run several cases at once, each with its own limit.
 """
 from __future__ import annotations
 
 import contextlib
 import signal
+import threading
 
-from .errors import Interrupted
+from .errors import Interrupted, TimeLimitExceeded
 
 HANDLED = (signal.SIGINT, signal.SIGTERM)
 
@@ -23,6 +28,18 @@ class _Pending:
     signal_name: str | None = None
     exit_code: int = 0
     stopping = False  # the run has acted on the signal and is saving its results
+
+    def __init__(self):
+        self.limits_reached: dict[int, float] = {}  # thread ident -> its time limit (s), once reached
+
+    def raise_if_stopping(self, t_s: float) -> None:
+        """Called at a step once a signal was noted or some thread's limit reached (the orchestrator checks
+        both attributes inline, every step): raises the signal's Interrupted, or this thread's TimeLimitExceeded."""
+        if self.signal_name is not None:
+            raise self.stop(t_s)
+        limit = self.limits_reached.get(threading.get_ident())
+        if limit is not None:
+            raise TimeLimitExceeded(limit, t_s)
 
     def note(self, signum, frame) -> None:
         """The handler: the first signal is noted; a second one stops at once, unless the run is already
@@ -63,3 +80,21 @@ def stop_on_signals():
         for s, handler in previous.items():
             signal.signal(s, handler)
         PENDING.clear()
+
+
+@contextlib.contextmanager
+def time_limit(seconds: float | None):
+    """Runs in this thread stop with TimeLimitExceeded at their first step after ``seconds`` of wall time
+    (None: no limit). A step blocked inside a slave or the solver ends first: the check is between steps."""
+    if seconds is None:
+        yield
+        return
+    thread = threading.get_ident()
+    timer = threading.Timer(seconds, PENDING.limits_reached.__setitem__, (thread, seconds))
+    timer.daemon = True
+    timer.start()
+    try:
+        yield
+    finally:
+        timer.cancel()
+        PENDING.limits_reached.pop(thread, None)

@@ -177,8 +177,9 @@ class FixedStepOrchestrator:
 
     def macro_step(self, n: int) -> None:
         t = self.time(n)
-        if PENDING.signal_name is not None:  # SIGINT/SIGTERM noted by cosim.interrupt: stop here, in plain Python
-            raise PENDING.stop(t)
+        # a signal or a time limit (cosim.interrupt): stop here, in plain Python
+        if PENDING.signal_name is not None or PENDING.limits_reached:
+            PENDING.raise_if_stopping(t)
         states = self.master.wheel_states(t)
         self._check_on_terrain(states, t)
         h = self.step_s

@@ -115,8 +115,8 @@ class RealTimeOrchestrator(FixedStepOrchestrator):
 
     def macro_step(self, n: int) -> None:
         t = self.time(n)
-        if PENDING.signal_name is not None:
-            raise PENDING.stop(t)
+        if PENDING.signal_name is not None or PENDING.limits_reached:
+            PENDING.raise_if_stopping(t)
         slot_s = self._slot_start(n)
         begun_s = wait_until(slot_s)
         states = self.master.wheel_states(t)

@@ -1,6 +1,7 @@
 """Command line: ``cosim run SCENARIO.yaml [--out DIR]``, ``cosim rig RIG.yaml [--out DIR]``,
 ``cosim serve SLAVE.yaml [--port P]`` (a contact slave as a DCP slave, cosim_app.serve) and
-``cosim validate FILE.yaml`` (a rover scenario, a rig, an experiment or a DCP slave file).
+``cosim validate FILE.yaml`` (a rover scenario, a rig, an experiment or a DCP slave file) and
+``cosim sweep SWEEP.yaml`` (many cases of one base file on a Dask cluster, cosim_app.sweep_run).
 
 User errors (bad YAML, a wheel leaving the terrain, a slave failing) print one line and exit non-zero
 (2: bad input, 3: the run failed); results up to a failure stay on disk. SIGINT and SIGTERM stop a run at
@@ -17,7 +18,8 @@ from cosim import __version__
 from .config import load_yaml, parse_scenario
 from cosim.errors import ConfigError, CosimError, Interrupted
 from cosim.interrupt import PENDING, stop_on_signals
-from .run_folder import EXPERIMENT_OUTPUTS, RIG_OUTPUTS, RUN_OUTPUTS, VALIDATION_OUTPUTS, claimed_folder
+from .run_folder import (EXPERIMENT_OUTPUTS, RIG_OUTPUTS, RUN_OUTPUTS, SWEEP_OUTPUTS, VALIDATION_OUTPUTS,
+                         claimed_folder)
 
 
 def _print_summary(summary, out_dir):
@@ -298,6 +300,43 @@ def _validate_serve(path, data) -> int:
     return 0
 
 
+def _sweep(args) -> int:
+    from .sweep import load_sweep
+    from .sweep_report import write_sweep_results
+    from .sweep_run import dask_client, plan_cases, quiet_dask_logs, run_sweep
+
+    out = Path(args.out or f"results/sweeps/{Path(args.sweep).stem}")
+    try:
+        spec = load_sweep(args.sweep)
+        base_data = load_yaml(spec.base)
+        kind, cases, tasks = plan_cases(spec, base_data)  # key paths that cannot be followed fail here, before a cluster
+        print(f"sweep {args.sweep}: {len(cases)} cases ({len(tasks)} distinct) of the {kind} {spec.base}"
+              + (f", time limit {spec.time_limit_s:g} s each" if spec.time_limit_s else ""))
+        with _claimed_out_dir(out, "--out", SWEEP_OUTPUTS):
+            quiet_dask_logs()
+            with dask_client(args.scheduler, args.workers) as client:
+                run = run_sweep(spec, base_data, out, client, progress=not args.quiet,
+                                rerun_failed=args.rerun_failed, on_record=_print_case_problem)
+            written = write_sweep_results(run, spec, out)
+    except CosimError as exc:
+        return _report(args.sweep, exc, out)
+    counts = {s: sum(r["status"] == s for r in run.records.values()) for s in ("ok", "failed", "bad_input", "timeout", "lost")}
+    print(f"{len(run.records)} of {len(tasks)} distinct cases have results ({run.skipped} from an earlier run, {run.ran} "
+          f"run now in {run.wall_time_s:.1f} s on {run.cluster['workers']} workers): "
+          + ", ".join(f"{n} {s}" for s, n in counts.items() if n))
+    print(f"results in {out}/ ({', '.join(written)}; cases/<case_id>/)")
+    if run.interrupted:
+        print(f"error: {args.sweep}: interrupted by {run.interrupted}; finished cases are in {out}/cases/, a re-run "
+              f"resumes", file=sys.stderr)
+        return PENDING.exit_code
+    return 0 if counts["ok"] == len(tasks) else 3
+
+
+def _print_case_problem(record) -> None:
+    if record["status"] != "ok":
+        print(f"\ncase {record['case_id']}: {record['status']}: {record['error']}", file=sys.stderr)
+
+
 def _plot(args) -> int:
     from .plots import redraw
 
@@ -353,7 +392,22 @@ def _parser() -> argparse.ArgumentParser:
     info = commands.add_parser("info", help="show an FMU's interface: FMI version, capabilities, variables")
     info.add_argument("fmu")
     _add_serve_command(commands)
+    _add_sweep_command(commands)
     return parser
+
+
+def _add_sweep_command(commands) -> None:
+    sweep = commands.add_parser("sweep", help="run a sweep file's cases (grids, zipped lists, Monte Carlo draws of a "
+                                              "scenario, rig or experiment) on a Dask cluster; resumable")
+    sweep.add_argument("sweep", help="SWEEP.yaml: base, grid, zip, monte_carlo, time_limit_s")
+    sweep.add_argument("--out", help="output directory (default: results/sweeps/<sweep file name>)")
+    sweep.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler, e.g. tcp://127.0.0.1:8786 "
+                                                                "(default: a local cluster)")
+    sweep.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: one per core); "
+                                                                  "with --scheduler: wait until N workers joined")
+    sweep.add_argument("--rerun-failed", action="store_true", help="run failed and bad_input cases again "
+                                                                    "(ok ones are always kept)")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def _add_serve_command(commands) -> None:
@@ -375,11 +429,11 @@ def _add_serve_command(commands) -> None:
 # one function per command; each returns the exit code
 COMMANDS = {"run": _run, "validate": _validate, "plot": _plot, "rig": _rig, "validation": _validation,
             "experiment": _experiment, "build-fmus": _build_fmus, "export-fmu": _export_fmu, "info": _info,
-            "serve": _serve}
+            "serve": _serve, "sweep": _sweep}
 
 
 # the commands that run simulations: SIGINT/SIGTERM stop them at the next step (cosim.interrupt)
-STOPPABLE = ("run", "rig", "validation", "experiment")
+STOPPABLE = ("run", "rig", "validation", "experiment", "sweep")
 
 
 def main(argv=None) -> int:
@@ -402,7 +456,7 @@ def main(argv=None) -> int:
 
 def _source(args) -> str:
     """The file a command was given, for its messages."""
-    return next((getattr(args, k) for k in ("scenario", "rig", "experiment") if getattr(args, k, None)), args.command)
+    return next((getattr(args, k) for k in ("scenario", "rig", "experiment", "sweep") if getattr(args, k, None)), args.command)
 
 
 if __name__ == "__main__":

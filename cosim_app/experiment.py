@@ -38,6 +38,7 @@ import numpy as np
 
 from .config import NON_NEGATIVE, SimulationSettings, _read_contact, _Section, field_bounds, load_yaml, parse_scenario
 from cosim.errors import ConfigError
+from .overrides import merged
 from .experiment_traction import (TRACTION_COLUMNS, TractionSweep, plot_traction, read_traction, rig_data,
                                   run_traction, traction_plan)
 
@@ -115,7 +116,7 @@ def parse_experiment(data, path: Path) -> Experiment:
         raise ConfigError("scenario", "missing required field: not an experiment file (it has neither scenario nor "
                                       "setups); a rover scenario runs with `cosim run`, a rig file with `cosim rig`")
     scenario_path = path.parent / top.string("scenario")
-    base = _load_base_scenario(scenario_path)
+    base = _load_base_scenario(scenario_path, _scenario_overrides(top))
     setups = _read_setups(top.section("setups", required=True), scenario_path.parent)
     reference = top.string("reference", next(iter(setups)), choices=tuple(setups))
     windows = top.section("windows", required=True)
@@ -131,13 +132,30 @@ def parse_experiment(data, path: Path) -> Experiment:
     return Experiment(name, base, scenario_path.parent, setups, reference, flat, slope, end_time, traction)
 
 
-def _load_base_scenario(scenario_path: Path) -> dict:
-    """The referenced scenario's mapping; its errors name the file (and its key path)."""
+def _scenario_overrides(top: _Section) -> dict:
+    """``scenario_overrides``: a nested mapping merged into the scenario (a sweep varies the soil through it)."""
+    overrides = top.raw("scenario_overrides") if top.has("scenario_overrides") else {}
+    if not isinstance(overrides, dict):
+        raise ConfigError("scenario_overrides", f"expected a mapping like {{terrain: {{soil: {{preset: ...}}}}}}, "
+                                                f"got {type(overrides).__name__} {overrides!r}")
+    return overrides
+
+
+def _load_base_scenario(scenario_path: Path, overrides: dict) -> dict:
+    """The referenced scenario's mapping with the overrides merged in; its errors name the file (and its key
+    path), or scenario_overrides if the scenario is fine without them."""
     try:
         data = load_yaml(scenario_path)
         _scenario(data, scenario_path.parent)
     except ConfigError as exc:
         raise ConfigError("scenario", f"{scenario_path}: {exc}") from None
+    if not overrides:
+        return data
+    data = merged(data, overrides)
+    try:
+        _scenario(data, scenario_path.parent)
+    except ConfigError as exc:
+        raise ConfigError("scenario_overrides", f"the scenario with these overrides: {exc}") from None
     return data
 
 
@@ -256,20 +274,20 @@ def _slug(setup: str) -> str:
 # -- post-processing ------------------------------------------------------------------------------------
 def wheel_signals(run_dir: Path, radii_m: dict) -> dict:
     """Signals of one run over time and travel (see the module doc); ``radii_m``: wheel id -> radius."""
-    import pandas as pd
-
     from cosim.terrain import surface_under_rim
 
-    frame = pd.read_csv(run_dir / "timeseries.csv")
+    from .plots import Timeseries
+
+    frame = Timeseries(run_dir / "timeseries.csv")
     start = np.load(run_dir / "terrain_start.npz")
     heights, x_min, y_min, spacing = start["initial_heights_m"], float(start["x_min_m"]), float(start["y_min_m"]), \
         float(start["spacing_m"])
-    out = {"time_s": frame["time_s"].to_numpy(), "chassis_x_m": frame["chassis.x_m"].to_numpy(),
-           "travel_m": (frame["chassis.x_m"] - frame["chassis.x_m"].iloc[0]).to_numpy(),
-           "velocity_m_per_s": frame["chassis.speed_m_per_s"].to_numpy()}
+    out = {"time_s": frame["time_s"], "chassis_x_m": frame["chassis.x_m"],
+           "travel_m": frame["chassis.x_m"] - frame["chassis.x_m"][0],
+           "velocity_m_per_s": frame["chassis.speed_m_per_s"]}
     for w, radius_m in radii_m.items():
-        xs, ys, zs = (frame[f"{w}.{c}"].to_numpy() for c in ("x_m", "y_m", "z_m"))
-        fx, fz = frame[f"{w}.force_x_N"].to_numpy(), frame[f"{w}.force_z_N"].to_numpy()
+        xs, ys, zs = (frame[f"{w}.{c}"] for c in ("x_m", "y_m", "z_m"))
+        fx, fz = frame[f"{w}.force_x_N"], frame[f"{w}.force_z_N"]
         tangential, normal, sinkage = np.empty_like(fx), np.empty_like(fx), np.empty_like(fx)
         for i, (x, y, z) in enumerate(zip(xs, ys, zs)):
             h, nx, ny, nz = surface_under_rim(heights, x_min, y_min, spacing, x, y, radius_m)  # undisturbed
@@ -278,7 +296,7 @@ def wheel_signals(run_dir: Path, radii_m: dict) -> dict:
             normal[i] = -fx[i] * math.sin(slope) + fz[i] * math.cos(slope)
             sinkage[i] = radius_m - (z - h) * nz  # centre's height above the plane along its normal, to rim depth
         out[w] = {"tractive_force_N": tangential, "wheel_load_N": normal, "sinkage_m": np.maximum(sinkage, 0.0),
-                  "drive_torque_Nm": frame[f"{w}.drive_torque_Nm"].to_numpy(), "x_m": xs}
+                  "drive_torque_Nm": frame[f"{w}.drive_torque_Nm"], "x_m": xs}
     return out
 
 

@@ -31,6 +31,16 @@ def apply_overrides(data, assignments) -> dict:
     return data
 
 
+def merged(base, changes):
+    """A copy of ``base`` with ``changes`` merged in: mappings key by key, anything else (lists, values) replaced."""
+    if not isinstance(base, dict) or not isinstance(changes, dict):
+        return copy.deepcopy(changes)
+    result = copy.deepcopy(base)
+    for key, value in changes.items():
+        result[key] = merged(result[key], value) if key in result else copy.deepcopy(value)
+    return result
+
+
 def _split(assignment: str) -> tuple[str, str]:
     path, sep, value = assignment.partition("=")
     path = path.strip()

@@ -30,6 +30,8 @@ RUN_OUTPUTS = ("timeseries.csv", "summary.json", "run.log", "terrain_*.npz", "*.
 RIG_OUTPUTS = ("rig.csv", "rig.json", "*.png")
 EXPERIMENT_OUTPUTS = ("report.md", "report.json", "table.md", "table.csv", "traction.csv", "*.png")
 VALIDATION_OUTPUTS = ("validation.md", "validation.json", "*.png")
+# a sweep folder's own files; its cases/<id>/ folders stay (they are the resume), each with its own previous/
+SWEEP_OUTPUTS = ("sweep.csv", "sweep.parquet", "sweep.json", "*.png")
 
 
 @contextlib.contextmanager

@@ -271,15 +271,53 @@ def resolved_case_data(base_data, case: Case):
     return data
 
 
-def case_id(resolved_data) -> str:
+def case_id(resolved_data, base_dir: Path | None = None) -> str:
     """A short hash of the resolved data: the same data, in any key order, gives the same id.
 
     The data are hashed as written: 20 and 20.0 are different ids (YAML keeps them apart, and an integer
     field may refuse 20.0). Floats go through json's repr, which round-trips them exactly.
+
+    With ``base_dir`` (where the base file's relative paths resolve), the contents of the files the data
+    name are hashed too (referenced_files): a changed height map or FMU makes new cases, while moving the
+    project elsewhere keeps the ids.
     """
-    canonical = json.dumps(resolved_data, sort_keys=True, separators=(",", ":"), allow_nan=True,
-                           ensure_ascii=True, default=_refuse_unhashable)
+    named = {"data": resolved_data}
+    if base_dir is not None:
+        named["files"] = referenced_files(resolved_data, Path(base_dir))
+    canonical = json.dumps(named if base_dir is not None else resolved_data, sort_keys=True, separators=(",", ":"),
+                           allow_nan=True, ensure_ascii=True, default=_refuse_unhashable)
     return hashlib.sha256(canonical.encode("ascii")).hexdigest()[:CASE_ID_LENGTH]
+
+
+def referenced_files(data, base_dir: Path) -> dict[str, str]:
+    """Every string in ``data`` that names an existing file (relative to ``base_dir``, or absolute) -> the sha256
+    of its contents. A referenced YAML file (an experiment's scenario) is read too, its own references relative
+    to its folder and named after it (``../paper_rover.yaml > data/bumps.npy``), so what it names counts too."""
+    found: dict[str, str] = {}
+    _collect_files(data, Path(base_dir), "", found)
+    return found
+
+
+def _collect_files(data, base_dir: Path, prefix: str, found: dict) -> None:
+    if isinstance(data, dict):
+        data = list(data.values())
+    if isinstance(data, list):
+        for value in data:
+            _collect_files(value, base_dir, prefix, found)
+        return
+    if not isinstance(data, str) or not data or len(data) > 4096 or "\n" in data:
+        return
+    path = Path(data) if Path(data).is_absolute() else base_dir / data
+    name = prefix + data
+    if name in found or not path.is_file():
+        return
+    found[name] = hashlib.sha256(path.read_bytes()).hexdigest()
+    if path.suffix in (".yaml", ".yml") and prefix.count(" > ") < 8:  # a file naming itself stops somewhere
+        try:
+            nested = load_yaml(path)
+        except ConfigError:
+            return  # not ours to judge here: the case's run reports it
+        _collect_files(nested, path.parent, f"{name} > ", found)
 
 
 def _refuse_unhashable(value):

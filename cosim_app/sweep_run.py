@@ -1,0 +1,387 @@
+"""``cosim sweep SWEEP.yaml``: every case of a sweep (cosim_app.sweep) as one Dask task.
+
+The cluster: by default a ``distributed.LocalCluster`` on loopback with one single-threaded worker process
+per core (``--workers N``: N of them); ``--scheduler tcp://HOST:PORT`` submits to a running cluster instead
+(``dask scheduler``, then ``dask worker tcp://HOST:PORT --nthreads 1`` on every machine). A worker runs
+its case in its own process, in a scratch folder, and sends the case folder's files back with the result:
+only the machine running ``cosim sweep`` writes into ``--out``, so it needs no shared file system. What
+the base file names (height maps, FMUs) must be at the same path on every worker.
+
+``DIR`` (``--out``, default ``results/sweeps/<sweep file stem>``) holds:
+
+* ``cases/<case_id>/`` — the case's folder as ``cosim run`` (``cosim rig``, ``cosim experiment``) writes it,
+  and ``case.json``: status, error, the figures, the overrides and the ``cosim`` command that repeats it.
+  ``case_id`` is a hash of the case's resolved data and the files it names (cosim_app.sweep.case_id).
+* ``sweep.csv`` (and ``sweep.parquet``), the plots and ``sweep.json`` (cosim_app.sweep_results).
+
+Statuses: ``ok``; ``failed`` (the run stopped with an error); ``bad_input`` (the case's values fail the
+checks); ``timeout`` (``time_limit_s`` of wall time passed); ``lost`` (the worker running it died twice:
+Dask retries a case once on another worker, ``distributed.scheduler.allowed-failures`` = 1).
+
+Resume: a case whose ``case.json`` says ok, failed or bad_input is finished, and a re-run skips it: the
+same data give the same outcome (``--rerun-failed`` runs the failed and bad_input ones again). A timeout or
+lost case depends on the machine, and runs again. A case that did not finish leaves no case.json (it is
+written last), and its partial files move into ``cases/<id>/previous/`` when it runs again.
+"""
+from __future__ import annotations
+
+import contextlib
+import json
+import logging
+import os
+import shlex
+import socket
+import sys
+import tempfile
+import threading
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from cosim.errors import ConfigError, CosimError, TimeLimitExceeded
+from cosim.interrupt import PENDING, time_limit
+from .run_folder import move_earlier_results
+from .sweep import SweepSpec, case_id, expand_cases, resolved_case_data
+
+CASES_DIR = "cases"
+RECORD_NAME = "case.json"
+FINISHED = ("ok", "failed", "bad_input")  # a re-run skips these: the same data give the same outcome
+STATUSES = ("ok", "failed", "bad_input", "timeout", "lost")
+CASE_OUTPUTS = ("case.json", "traceback.txt")  # besides the kind's own outputs, moved aside on a re-run
+# Dask: retry a case whose worker died once (the default is 3), and give each worker only as many tasks as it has
+# threads: a task queued on a worker that dies counts as a failure of that task too, an innocent case lost.
+DASK_CONFIG = {"distributed.scheduler.allowed-failures": 1, "distributed.scheduler.worker-saturation": 1.0}
+WAIT_POLL_S = 0.5  # how often the client looks for a signal while it waits for results
+
+
+@dataclass(frozen=True)
+class CaseTask:
+    """What a worker needs for one case: plain data, small to send."""
+
+    case_id: str
+    kind: str  # scenario | rig | experiment
+    data: dict  # the base file's data with the case's values set
+    base_file: str  # absolute: relative paths in the data resolve against its folder
+    time_limit_s: float | None = None
+
+
+@dataclass
+class SweepCase:
+    """One case of the sweep on the client: its index, the values it sets and its id (several cases can share one)."""
+
+    index: int
+    case_id: str
+    parameters: dict
+    overrides: tuple
+
+
+@dataclass
+class SweepRun:
+    """What ``run_sweep`` did: every case with its record (None: not run), and the counts."""
+
+    cases: list[SweepCase]
+    records: dict[str, dict]  # case_id -> case.json
+    skipped: int = 0
+    ran: int = 0
+    wall_time_s: float = 0.0
+    cluster: dict = field(default_factory=dict)
+    interrupted: str | None = None
+
+
+# -- the kind of base file -------------------------------------------------------------------------------
+def base_kind(data) -> str:
+    """scenario, rig or experiment (a DCP slave file cannot be a sweep's base)."""
+    from .experiment import is_experiment_data
+    from .rig import is_rig_data
+    from .serve import is_serve_data
+
+    if is_serve_data(data):
+        raise ConfigError("base", "a DCP slave file (cosim serve) cannot be swept: give a scenario, rig or experiment")
+    if is_rig_data(data):
+        return "rig"
+    return "experiment" if is_experiment_data(data) else "scenario"
+
+
+# -- on the worker ---------------------------------------------------------------------------------------
+def run_case(task: CaseTask) -> dict:
+    """One case in a scratch folder: {"record": case.json's content, "files": {relative path: bytes}}."""
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    with tempfile.TemporaryDirectory(prefix=f"cosim-sweep-{task.case_id}-") as scratch:
+        run_dir = Path(scratch)
+        status, error, figures, warnings = _run_kind(task, run_dir)
+        record = {"case_id": task.case_id, "kind": task.kind, "status": status, "error": error,
+                  "figures": figures, "warnings": warnings, "wall_time_s": time.perf_counter() - wall0,
+                  "cpu_time_s": time.process_time() - cpu0, "host": socket.gethostname(), "worker": _worker_address()}
+        files = {p.relative_to(run_dir).as_posix(): p.read_bytes() for p in sorted(run_dir.rglob("*"))
+                 if p.is_file() and p.name != ".cosim.lock"}
+    return {"record": record, "files": files}
+
+
+def _run_kind(task: CaseTask, run_dir: Path):
+    """(status, error, figures, warnings); figures also for a run that stopped, from what it wrote."""
+    from .sweep_results import case_figures
+
+    result, warnings = None, []
+    try:
+        with time_limit(task.time_limit_s):
+            result, warnings = RUNNERS[task.kind](task, run_dir)
+        status, error = "ok", None
+    except ConfigError as exc:
+        status, error = "bad_input", str(exc)
+    except TimeLimitExceeded as exc:
+        status, error = "timeout", f"stopped by {exc.signal_name} at t={_stopped_at(run_dir)}"
+    except CosimError as exc:
+        status, error = "failed", str(exc)
+    except Exception as exc:  # a bug: the case is recorded, with its traceback beside it
+        (run_dir / "traceback.txt").write_text(traceback.format_exc())
+        status, error = "failed", f"internal error {type(exc).__name__}: {exc} (traceback in traceback.txt)"
+    try:
+        figures = case_figures(task, run_dir, result)
+    except Exception as exc:  # noqa: BLE001 - a run that stopped early may lack what the figures need
+        figures = []
+        if status == "ok":
+            status, error = "failed", f"summary figures: {type(exc).__name__}: {exc}"
+    return status, error, figures, warnings
+
+
+def _stopped_at(run_dir: Path) -> str:
+    """The simulated time a timed-out scenario reached (its summary.json), or '?' for a rig or experiment."""
+    summary = run_dir / "summary.json"
+    try:
+        return f"{json.loads(summary.read_text())['simulated_time_s']:.6g} s"
+    except (OSError, ValueError, KeyError, TypeError):
+        return "?"
+
+
+def _run_scenario(task: CaseTask, run_dir: Path):
+    from .config import parse_scenario
+    from .scenario import run_scenario
+
+    base = Path(task.base_file)
+    scenario = parse_scenario(task.data, base.parent, base.stem)
+    return run_scenario(scenario, run_dir, progress=False), list(scenario.warnings)
+
+
+def _run_rig(task: CaseTask, run_dir: Path):
+    from .rig import parse_rig, run_rig
+
+    base = Path(task.base_file)
+    rig = parse_rig(task.data, base.parent, base.stem)
+    return run_rig(rig, run_dir, progress=False), list(rig.warnings)
+
+
+def _run_experiment(task: CaseTask, run_dir: Path):
+    from .experiment import check_experiment, parse_experiment, run_experiment
+
+    experiment = parse_experiment(task.data, Path(task.base_file))
+    scenarios = check_experiment(experiment)
+    warnings = list(dict.fromkeys(w for _, scenario in scenarios.values() for w in scenario.warnings))
+    return run_experiment(experiment, run_dir, progress=False, scenarios=scenarios), warnings
+
+
+RUNNERS = {"scenario": _run_scenario, "rig": _run_rig, "experiment": _run_experiment}
+
+
+def _worker_address() -> str | None:
+    try:
+        from distributed import get_worker
+
+        return get_worker().address
+    except (ImportError, ValueError):
+        return None  # run outside a worker (a test, or the benchmark's bare run)
+
+
+# -- on the client ---------------------------------------------------------------------------------------
+def plan_cases(spec: SweepSpec, base_data) -> tuple[str, list[SweepCase], dict[str, CaseTask]]:
+    """The base's kind, every case, and one task per distinct case id (cases with equal data share one)."""
+    kind = base_kind(base_data)
+    base_file = str(spec.base.resolve())
+    cases, tasks = [], {}
+    for case in expand_cases(spec):
+        data = resolved_case_data(base_data, case)
+        cid = case_id(data, spec.base.parent)
+        cases.append(SweepCase(case.index, cid, case.parameters, case.overrides))
+        tasks.setdefault(cid, CaseTask(cid, kind, data, base_file, spec.time_limit_s))
+    return kind, cases, tasks
+
+
+def read_record(case_dir: Path) -> dict | None:
+    """A case folder's case.json, or None if it has none (never ran, or did not finish) or it is unreadable."""
+    try:
+        record = json.loads((case_dir / RECORD_NAME).read_text())
+    except (OSError, ValueError):
+        return None
+    return record if isinstance(record, dict) and record.get("status") in STATUSES else None
+
+
+def command_for(kind: str, base_file: str, overrides) -> str | None:
+    """The command that runs a scenario case by hand: the base file with ``--set`` for each value (JSON is
+    YAML). None for a rig or experiment case (those commands take no --set: case.json has the overrides)."""
+    if kind != "scenario":
+        return None
+    sets = "".join(f" --set {shlex.quote(f'{path}={json.dumps(value)}')}" for path, value in overrides)
+    return f"cosim run {shlex.quote(base_file)}{sets}"
+
+
+def write_case(out: Path, task: CaseTask, result: dict, overrides) -> dict:
+    """The worker's files into ``out/cases/<id>/`` (an unfinished earlier attempt's moved aside), case.json last."""
+    from .run_folder import EXPERIMENT_OUTPUTS, RIG_OUTPUTS, RUN_OUTPUTS
+
+    case_dir = out / CASES_DIR / task.case_id
+    case_dir.mkdir(parents=True, exist_ok=True)
+    own = {"scenario": RUN_OUTPUTS, "rig": RIG_OUTPUTS, "experiment": EXPERIMENT_OUTPUTS}[task.kind]
+    move_earlier_results(case_dir, (*own, *CASE_OUTPUTS), f"{CASES_DIR}/{task.case_id}")
+    for name, content in result["files"].items():
+        if name.startswith(f"{CASES_DIR}/"):
+            continue
+        path = case_dir / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(content)
+    record = {**result["record"], "base_file": task.base_file,
+              "overrides": [[path, value] for path, value in overrides],
+              "command": command_for(task.kind, task.base_file, overrides),
+              "time_limit_s": task.time_limit_s}
+    _write_atomically(case_dir / RECORD_NAME, json.dumps(record, indent=2, default=float))
+    return record
+
+
+def lost_record(task: CaseTask, error: str) -> dict:
+    return {"case_id": task.case_id, "kind": task.kind, "status": "lost", "error": error, "figures": [],
+            "warnings": [], "wall_time_s": None, "cpu_time_s": None, "host": None, "worker": None}
+
+
+def _write_atomically(path: Path, text: str) -> None:
+    partial = path.with_name(f".{path.name}.partial")
+    partial.write_text(text)
+    os.replace(partial, path)
+
+
+@contextlib.contextmanager
+def dask_client(scheduler: str | None = None, workers: int | None = None, timeout_s: float = 30.0):
+    """A Dask client: on a new LocalCluster (loopback, ``workers`` single-threaded processes, default one per
+    core), or on the running scheduler at ``scheduler`` (waiting for ``workers`` workers, if given)."""
+    import dask
+    from distributed import Client, LocalCluster
+
+    with dask.config.set(DASK_CONFIG):
+        if scheduler is None:
+            n = workers or os.cpu_count() or 1
+            with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                              dashboard_address=None) as cluster, Client(cluster) as client:
+                yield client
+            return
+        try:
+            client = Client(scheduler, timeout=timeout_s)
+        except (OSError, TimeoutError) as exc:
+            raise ConfigError("--scheduler", f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
+        with client:
+            if workers:
+                try:
+                    client.wait_for_workers(workers, timeout=timeout_s)
+                except TimeoutError:
+                    have = len(client.scheduler_info()["workers"])
+                    raise ConfigError("--workers", f"waited {timeout_s:g} s for {workers} workers at {scheduler}, "
+                                                   f"{have} joined") from None
+            yield client
+
+
+def cluster_facts(client) -> dict:
+    info = client.scheduler_info()
+    workers = info.get("workers", {})
+    allowed = client.run_on_scheduler(_allowed_failures)
+    return {"scheduler": info.get("address"), "workers": len(workers),
+            "threads": sum(w.get("nthreads", 0) for w in workers.values()), "allowed_failures": allowed}
+
+
+def _allowed_failures(dask_scheduler=None):
+    return getattr(dask_scheduler, "allowed_failures", None)
+
+
+def run_sweep(spec: SweepSpec, base_data, out: Path, client, progress: bool = True,
+              rerun_failed: bool = False, on_record=None) -> SweepRun:
+    """Every case not finished in ``out`` as a task on ``client``; each result written as it arrives.
+
+    ``on_record(record)`` is called for each new record (the CLI prints failures). SIGINT/SIGTERM (noted by
+    cosim.interrupt) stop the sweep: running cases are cancelled, finished ones stay on disk.
+    """
+    from distributed import wait
+
+    kind, cases, tasks = plan_cases(spec, base_data)
+    overrides = {c.case_id: c.overrides for c in reversed(cases)}  # the first case's, where several share an id
+    records: dict[str, dict] = {}
+    todo = []
+    for cid, task in tasks.items():
+        record = read_record(out / CASES_DIR / cid)
+        finished = record is not None and record["status"] in FINISHED
+        if finished and not (rerun_failed and record["status"] != "ok"):
+            records[cid] = record
+        else:
+            todo.append(task)
+    run = SweepRun(cases, records, skipped=len(records), cluster=cluster_facts(client))
+    wall0 = time.perf_counter()
+    pending = {client.submit(run_case, task, key=f"cosim-case-{task.case_id}", pure=False,
+                             priority=-k): task for k, task in enumerate(todo)}
+    bar = _progress_bar([f.key for f in pending]) if progress and pending else None
+    try:
+        while pending:
+            if PENDING.signal_name is not None:
+                run.interrupted = PENDING.signal_name
+                break
+            try:
+                done, _ = wait(list(pending), timeout=WAIT_POLL_S, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                continue
+            for future in done:
+                task = pending.pop(future)
+                record = _collect(future, task, out, overrides[task.case_id])
+                future.release()  # a result kept in a worker's memory would be recomputed if that worker died
+                records[task.case_id] = record
+                run.ran += 1
+                if on_record is not None:
+                    on_record(record)
+    finally:
+        for future in pending:
+            future.cancel()
+        if bar is not None:
+            bar.join(timeout=2.0)
+        run.wall_time_s = time.perf_counter() - wall0
+    return run
+
+
+def _collect(future, task: CaseTask, out: Path, overrides) -> dict:
+    from distributed.client import FutureCancelledError
+    from distributed.scheduler import KilledWorker
+
+    try:
+        result = future.result()
+    except KilledWorker:
+        record = lost_record(task, "the worker running it died twice (a crash, or killed); Dask retried it once")
+        return _record_only(out, task, record, overrides)
+    except FutureCancelledError as exc:
+        raise CosimError(f"case {task.case_id}: cancelled by the cluster ({exc}); the scheduler may have gone")
+    return write_case(out, task, result, overrides)
+
+
+def _record_only(out: Path, task: CaseTask, record: dict, overrides) -> dict:
+    return write_case(out, task, {"record": record, "files": {}}, overrides)
+
+
+def _progress_bar(keys) -> threading.Thread:
+    """distributed's text progress bar, on its own thread (the main thread writes results as they arrive)."""
+    from distributed.diagnostics.progressbar import TextProgressBar
+
+    def show():
+        with contextlib.suppress(Exception):  # the display must not cost the sweep
+            TextProgressBar(keys, complete=True)
+        sys.stdout.write("\n")
+
+    thread = threading.Thread(target=show, name="cosim-sweep-progress", daemon=True)
+    thread.start()
+    return thread
+
+
+def quiet_dask_logs() -> None:
+    """Dask's own warnings (a worker restarted, a task recomputed) go to the log, not between the progress bar's
+    updates: the sweep reports lost cases itself."""
+    logging.getLogger("distributed").setLevel(logging.ERROR)
