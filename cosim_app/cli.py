@@ -227,9 +227,12 @@ def _read_scenario(path, data):
     from .experiment import is_experiment_data
     from .rig import is_rig_data
     from .serve import is_serve_data
+    from .sweep import is_sweep_data
 
     if is_serve_data(data):  # first: a slave file with a stray rig key is a slave file (rig files have no wheel)
         raise ConfigError("contact", f"a DCP slave file: serve it with `cosim serve {path}`")
+    if is_sweep_data(data):
+        raise ConfigError("base", f"a sweep file: run it with `cosim sweep {path}`")
     if is_rig_data(data):
         raise ConfigError("rig", f"a single-wheel rig file: run it with `cosim rig {path}`")
     if is_experiment_data(data):
@@ -242,11 +245,14 @@ def _validate(args) -> int:
     from .experiment import is_experiment_data
     from .rig import is_rig_data
     from .serve import is_serve_data
+    from .sweep import is_sweep_data
 
     try:
         data = _read_data(args)
         if is_serve_data(data):  # before is_rig_data: see _read_scenario
             return _validate_serve(args.scenario, data)
+        if is_sweep_data(data):
+            return _validate_sweep(args.scenario, data)
         if is_rig_data(data):
             return _validate_rig(args.scenario, data)
         if is_experiment_data(data):
@@ -307,6 +313,8 @@ def _sweep(args) -> int:
 
     out = Path(args.out or f"results/sweeps/{Path(args.sweep).stem}")
     try:
+        if args.workers is not None and args.workers < 1:
+            raise ConfigError("--workers", f"must be at least 1, got {args.workers}")
         spec = load_sweep(args.sweep)
         base_data = load_yaml(spec.base)
         kind, cases, tasks = plan_cases(spec, base_data)  # key paths that cannot be followed fail here, before a cluster
@@ -330,6 +338,30 @@ def _sweep(args) -> int:
               f"resumes", file=sys.stderr)
         return PENDING.exit_code
     return 0 if counts["ok"] == len(tasks) else 3
+
+
+def _validate_sweep(path, data) -> int:
+    """The sweep file, and every distinct case against its base's checks: which cases would be bad_input."""
+    from .sweep import parse_sweep
+    from .sweep_run import check_case, plan_cases
+
+    spec = parse_sweep(data, Path(path).parent)
+    kind, cases, tasks = plan_cases(spec, load_yaml(spec.base))
+    bad = {}
+    for cid, task in tasks.items():
+        try:
+            check_case(task)
+        except ConfigError as exc:
+            bad[cid] = str(exc)
+    for case in cases:
+        if case.case_id in bad:
+            values = ", ".join(f"{k}={v!r}" for k, v in case.parameters.items())
+            print(f"error: {path}: case {case.index} ({values}): {bad[case.case_id]}", file=sys.stderr)
+    if bad:
+        return 2
+    print(f"{path}: ok (sweep of the {kind} {spec.base}: {len(cases)} cases, {len(tasks)} distinct, each passes the "
+          f"{kind}'s checks; run it with `cosim sweep {path}`)")
+    return 0
 
 
 def _print_case_problem(record) -> None:

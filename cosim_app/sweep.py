@@ -109,6 +109,11 @@ class Case:
 
 
 # -- reading -----------------------------------------------------------------------------------------
+def is_sweep_data(data) -> bool:
+    """A sweep file is a mapping with a top-level ``base`` key (no scenario, rig or experiment has one)."""
+    return isinstance(data, dict) and "base" in data
+
+
 def load_sweep(path) -> SweepSpec:
     path = Path(path)
     return parse_sweep(load_yaml(path, what="sweep"), path.parent)

@@ -183,6 +183,28 @@ def _run_experiment(task: CaseTask, run_dir: Path):
 RUNNERS = {"scenario": _run_scenario, "rig": _run_rig, "experiment": _run_experiment}
 
 
+def check_case(task: CaseTask) -> None:
+    """What the case's run would refuse before its first step (ConfigError), without running it."""
+    from .scenario import build_terrain
+
+    base = Path(task.base_file)
+    if task.kind == "scenario":
+        from .config import parse_scenario
+        from .scenario import check_start_on_terrain
+
+        scenario = parse_scenario(task.data, base.parent, base.stem)
+        check_start_on_terrain(scenario, build_terrain(scenario.terrain))
+    elif task.kind == "rig":
+        from .rig import check_rig_on_terrain, parse_rig
+
+        rig = parse_rig(task.data, base.parent, base.stem)
+        check_rig_on_terrain(rig, build_terrain(rig.terrain))
+    else:
+        from .experiment import check_experiment, parse_experiment
+
+        check_experiment(parse_experiment(task.data, base))
+
+
 def _worker_address() -> str | None:
     try:
         from distributed import get_worker

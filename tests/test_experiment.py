@@ -327,3 +327,29 @@ def test_cosim_run_on_an_experiment_file_says_how_to_run_it(tmp_path, capsys):
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 1 and f"an experiment file: run it with `cosim experiment {path}`" in err[0], err
     assert not (tmp_path / "out").exists()
+
+
+# -- scenario_overrides (a sweep varies the experiment's soil through them) --------------------------------
+def test_scenario_overrides_are_merged_into_the_base_scenario(tmp_path):
+    path = write_experiment(tmp_path, scenario_overrides={"terrain": {"soil": {"preset": "wong_LETE_sand"}},
+                                                          "gravity": "mars"})
+    experiment = load_experiment(path)
+    base = yaml.safe_load((EXAMPLES / "paper_rover.yaml").read_text())
+    assert experiment.base["terrain"]["soil"] == {"preset": "wong_LETE_sand"}
+    assert experiment.base["gravity"] == "mars"
+    # everything else is the scenario's own
+    assert experiment.base["rover"] == base["rover"] and experiment.base["terrain"]["ramp_angle_deg"] == \
+        base["terrain"]["ramp_angle_deg"]
+    scenarios = setup_scenarios(experiment)
+    soil = next(iter(scenarios.values()))[1].terrain.soil
+    assert soil.k_c_N_per_m_n1 == 102000.0 and soil.n == 0.79  # Wong's LETE sand (presets/soils.yaml)
+
+
+@pytest.mark.parametrize("overrides, fragment", [
+    (["terrain"], "expected a mapping"),
+    ({"terrain": {"soil": {"preset": "no_such_soil"}}}, "terrain.soil.preset"),
+    ({"rover": {"chassis_mass_kg": -1.0}}, "rover.chassis_mass_kg: must be > 0"),
+])
+def test_bad_scenario_overrides_are_named(tmp_path, overrides, fragment):
+    error = load_error(write_experiment(tmp_path, scenario_overrides=overrides))
+    assert error.path == "scenario_overrides" and fragment in str(error)

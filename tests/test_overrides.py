@@ -8,7 +8,7 @@ import pytest
 import yaml
 
 from cosim.errors import ConfigError
-from cosim_app.overrides import apply_overrides
+from cosim_app.overrides import apply_overrides, merged
 from conftest import example as read_example
 from test_cli import assert_one_line_error, cosim, short_scenario, write
 
@@ -100,3 +100,15 @@ def test_version(tmp_path):
     proc = cosim(tmp_path, "--version")
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == f"cosim (rover-cosim) {metadata.version('rover-cosim')}"
+
+
+# -- merged (an experiment's scenario_overrides) ---------------------------------------------------------------
+def test_merged_goes_into_mappings_and_replaces_everything_else():
+    base = {"terrain": {"type": "ramp", "soil": {"preset": "paper_table1", "n": 0.8}}, "wheels": [1, 2], "g": None}
+    changes = {"terrain": {"soil": {"n": 0.9}}, "wheels": [3], "g": {"x": 1}, "new": {"a": [1]}}
+    result = merged(base, changes)
+    assert result == {"terrain": {"type": "ramp", "soil": {"preset": "paper_table1", "n": 0.9}}, "wheels": [3],
+                      "g": {"x": 1}, "new": {"a": [1]}}
+    assert base["terrain"]["soil"]["n"] == 0.8 and base["wheels"] == [1, 2]  # the inputs are not changed
+    changes["new"]["a"].append(2)
+    assert result["new"]["a"] == [1]  # nor shared with the result

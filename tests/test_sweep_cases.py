@@ -257,3 +257,77 @@ def test_case_id_is_stable_across_processes():
     assert other.stdout.strip() == case_id(data)
     # pinned (sha256 of {"a":{"y":true,"z":null},"b":[1,2.5,"x"]}): a new canonical form renames every case folder
     assert case_id(data) == "e36f9aaa907c"
+
+
+# -- the files a case names ------------------------------------------------------------------------------
+def test_case_id_follows_the_contents_of_named_files_not_their_location(tmp_path):
+    """A height map edited in place makes new cases; the same project in another folder keeps the ids."""
+    from cosim_app.sweep import referenced_files
+
+    def project(folder: Path, heights) -> tuple[dict, Path]:
+        (folder / "data").mkdir(parents=True)
+        np.save(folder / "data" / "map.npy", np.asarray(heights))
+        data = {"terrain": {"type": "height_map", "file": "data/map.npy"}, "name": "x"}
+        return data, folder
+
+    first, first_dir = project(tmp_path / "a", [[0.0, 0.0], [0.0, 0.0]])
+    moved, moved_dir = project(tmp_path / "elsewhere" / "b", [[0.0, 0.0], [0.0, 0.0]])
+    assert case_id(first, first_dir) == case_id(moved, moved_dir)
+    assert list(referenced_files(first, first_dir)) == ["data/map.npy"]
+    np.save(first_dir / "data" / "map.npy", np.asarray([[0.0, 0.0], [0.0, 0.01]]))
+    assert case_id(first, first_dir) != case_id(moved, moved_dir)
+
+
+def test_an_experiments_scenario_file_and_what_it_names_count(tmp_path):
+    from cosim_app.sweep import referenced_files
+
+    (tmp_path / "data").mkdir()
+    (tmp_path / "data" / "map.npy").write_bytes(b"1")
+    (tmp_path / "scenario.yaml").write_text("terrain: {type: height_map, file: data/map.npy}\n")
+    (tmp_path / "exp").mkdir()
+    experiment = {"scenario": "../scenario.yaml", "setups": {}}
+    files = referenced_files(experiment, tmp_path / "exp")
+    assert list(files) == ["../scenario.yaml", "../scenario.yaml > data/map.npy"]
+    before = case_id(experiment, tmp_path / "exp")
+    (tmp_path / "data" / "map.npy").write_bytes(b"2")
+    assert case_id(experiment, tmp_path / "exp") != before
+
+
+# -- cosim validate and cosim run on a sweep file --------------------------------------------------------
+def cosim(cwd: Path, *args) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "cosim_app.cli", *map(str, args)], cwd=cwd, capture_output=True,
+                          text=True, timeout=120)
+
+
+def test_validate_checks_every_case_and_names_the_bad_ones(tmp_path):
+    path = tmp_path / "sweep.yaml"
+    path.write_text(yaml.safe_dump(sweep(grid={"terrain.ramp_angle_deg": [0, "steep"],
+                                               "simulation.end_time_s": [1.0, -2]}), sort_keys=False))
+    proc = cosim(tmp_path, "validate", path)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 3  # cases 1, 2 and 3 of the four
+    assert "case 1 (terrain.ramp_angle_deg=0, simulation.end_time_s=-2): simulation.end_time_s: must be > 0" in lines[0]
+    assert "case 2 (terrain.ramp_angle_deg='steep'" in lines[1] and "terrain.ramp_angle_deg: expected a number" in lines[1]
+
+    path.write_text(yaml.safe_dump(sweep(grid={"terrain.ramp_angle_deg": [0, 5, 5]})))
+    proc = cosim(tmp_path, "validate", path)
+    assert proc.returncode == 0, proc.stderr
+    assert "3 cases, 2 distinct" in proc.stdout  # equal data share one case
+
+
+def test_run_on_a_sweep_file_says_which_command_runs_it(tmp_path):
+    path = tmp_path / "sweep.yaml"
+    path.write_text(yaml.safe_dump(sweep(grid={"terrain.ramp_angle_deg": [0, 5]})))
+    proc = cosim(tmp_path, "run", path)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and f"cosim sweep {path}" in proc.stderr
+
+
+def test_a_key_path_that_cannot_be_followed_stops_the_sweep_before_any_cluster(tmp_path):
+    path = tmp_path / "sweep.yaml"
+    path.write_text(yaml.safe_dump(sweep(grid={"rover.wheels[7].contact.type": ["bekker"]})))
+    proc = cosim(tmp_path, "sweep", path, "--out", tmp_path / "out", "--quiet")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert proc.stderr.strip().splitlines()[-1].startswith("error:") and "rover.wheels[7]" in proc.stderr
+    assert "no item [7]" in proc.stderr
+    assert not (tmp_path / "out" / "cases").exists()
