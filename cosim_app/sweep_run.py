@@ -15,7 +15,8 @@ the base file names (height maps, FMUs) must be at the same path on every worker
 * ``sweep.csv`` (and ``sweep.parquet``), the plots and ``sweep.json`` (cosim_app.sweep_results).
 
 Statuses: ``ok``; ``failed`` (the run stopped with an error); ``bad_input`` (the case's values fail the
-checks); ``timeout`` (``time_limit_s`` of wall time passed); ``lost`` (the worker running it died twice:
+checks); ``timeout`` (``time_limit_s`` of wall time passed: the run stops at its next step, its results up to
+then kept; a step blocked in C code past the limit and a grace ends its worker, see ``hard_stop``); ``lost`` (the worker running it died twice:
 Dask retries a case once on another worker, ``distributed.scheduler.allowed-failures`` = 1).
 
 Resume: a case whose ``case.json`` says ok, failed or bad_input is finished, and a re-run skips it: the
@@ -53,6 +54,10 @@ CASE_OUTPUTS = ("case.json", "traceback.txt")  # besides the kind's own outputs,
 # threads: a task queued on a worker that dies counts as a failure of that task too, an innocent case lost.
 DASK_CONFIG = {"distributed.scheduler.allowed-failures": 1, "distributed.scheduler.worker-saturation": 1.0}
 WAIT_POLL_S = 0.5  # how often the client looks for a signal while it waits for results
+# a case still running this long past its time limit is blocked inside a step: its worker ends itself (hard_stop)
+HARD_STOP_GRACE_S = 30.0
+HARD_STOP_GRACE_FRACTION = 0.1
+TIMEOUT_EVENT = "cosim-sweep-timeout"
 
 
 @dataclass(frozen=True)
@@ -107,7 +112,7 @@ def base_kind(data) -> str:
 def run_case(task: CaseTask) -> dict:
     """One case in a scratch folder: {"record": case.json's content, "files": {relative path: bytes}}."""
     wall0, cpu0 = time.perf_counter(), time.process_time()
-    with tempfile.TemporaryDirectory(prefix=f"cosim-sweep-{task.case_id}-") as scratch:
+    with tempfile.TemporaryDirectory(prefix=f"cosim-sweep-{task.case_id}-") as scratch, hard_stop(task):
         run_dir = Path(scratch)
         status, error, figures, warnings = _run_kind(task, run_dir)
         record = {"case_id": task.case_id, "kind": task.kind, "status": status, "error": error,
@@ -116,6 +121,47 @@ def run_case(task: CaseTask) -> dict:
         files = {p.relative_to(run_dir).as_posix(): p.read_bytes() for p in sorted(run_dir.rglob("*"))
                  if p.is_file() and p.name != ".cosim.lock"}
     return {"record": record, "files": files}
+
+
+def hard_stop_after_s(limit_s: float) -> float:
+    """When a case past its limit that has not stopped is given up (its step is blocked, see hard_stop)."""
+    return limit_s + max(HARD_STOP_GRACE_S, HARD_STOP_GRACE_FRACTION * limit_s)
+
+
+@contextlib.contextmanager
+def hard_stop(task: CaseTask, end=None):
+    """The time limit for a case whose step never returns (a hung FMU, a solver loop in C++): the soft limit is
+    checked between steps only. Past ``hard_stop_after_s`` the worker process ends itself, after telling the
+    scheduler (event TIMEOUT_EVENT): Dask retries the case once, and the client records it as a timeout.
+    Only on a worker with one thread: ending the process would take other cases with it."""
+    if task.time_limit_s is None or _worker_threads() != 1:
+        yield
+        return
+    timer = threading.Timer(hard_stop_after_s(task.time_limit_s), end or _end_worker, (task,))
+    timer.daemon = True
+    timer.start()
+    try:
+        yield
+    finally:
+        timer.cancel()
+
+
+def _end_worker(task: CaseTask) -> None:
+    from distributed import get_worker
+
+    with contextlib.suppress(Exception):
+        get_worker().log_event(TIMEOUT_EVENT, {"case_id": task.case_id, "time_limit_s": task.time_limit_s})
+        time.sleep(1.0)  # the event goes out on the worker's batched stream
+    os._exit(70)
+
+
+def _worker_threads() -> int | None:
+    try:
+        from distributed import get_worker
+
+        return get_worker().state.nthreads
+    except (ImportError, ValueError, AttributeError):
+        return None  # not on a worker: nothing to end
 
 
 def _run_kind(task: CaseTask, run_dir: Path):
@@ -378,11 +424,24 @@ def _collect(future, task: CaseTask, out: Path, overrides) -> dict:
     try:
         result = future.result()
     except KilledWorker:
-        record = lost_record(task, "the worker running it died twice (a crash, or killed); Dask retried it once")
+        if _ended_at_time_limit(future.client, task):
+            record = {**lost_record(task, f"a step did not return within {hard_stop_after_s(task.time_limit_s):g} s "
+                                          f"(the time limit of {task.time_limit_s:g} s and a grace): its worker was "
+                                          f"ended, twice"), "status": "timeout"}
+        else:
+            record = lost_record(task, "the worker running it died twice (a crash, or killed); Dask retried it once")
         return _record_only(out, task, record, overrides)
     except FutureCancelledError as exc:
         raise CosimError(f"case {task.case_id}: cancelled by the cluster ({exc}); the scheduler may have gone")
     return write_case(out, task, result, overrides)
+
+
+def _ended_at_time_limit(client, task: CaseTask) -> bool:
+    try:
+        events = client.get_events(TIMEOUT_EVENT)
+    except Exception:  # noqa: BLE001 - without the events the case is reported as lost, which it also is
+        return False
+    return any(isinstance(msg, dict) and msg.get("case_id") == task.case_id for _, msg in events)
 
 
 def _record_only(out: Path, task: CaseTask, record: dict, overrides) -> dict:

@@ -65,3 +65,27 @@ def test_another_threads_limit_does_not_stop_this_run(tmp_path):
 def test_no_limit():
     with time_limit(None):
         assert not PENDING.limits_reached
+
+
+# -- a sweep case whose step never returns: its worker ends itself (cosim_app.sweep_run.hard_stop) ----------------
+def test_a_blocked_case_ends_its_worker_after_the_limit_and_grace(monkeypatch):
+    from cosim_app import sweep_run
+
+    monkeypatch.setattr(sweep_run, "_worker_threads", lambda: 1)  # as on a single-threaded Dask worker
+    monkeypatch.setattr(sweep_run, "HARD_STOP_GRACE_S", 0.2)
+    ended = threading.Event()
+    task = sweep_run.CaseTask("abc", "scenario", {}, "/nowhere.yaml", time_limit_s=0.1)
+    assert sweep_run.hard_stop_after_s(0.1) == pytest.approx(0.3)
+    assert sweep_run.hard_stop_after_s(1000.0) == pytest.approx(1100.0)  # 10 % grace for long cases
+    start = time.perf_counter()
+    with sweep_run.hard_stop(task, end=lambda t: ended.set()):
+        assert ended.wait(5.0)  # "blocked": this thread never reaches a step's check
+    assert 0.3 <= time.perf_counter() - start < 5.0
+    # a case that ends in time cancels it; on a worker with several threads there is none
+    ended.clear()
+    with sweep_run.hard_stop(task, end=lambda t: ended.set()):
+        pass
+    monkeypatch.setattr(sweep_run, "_worker_threads", lambda: 4)
+    with sweep_run.hard_stop(task, end=lambda t: ended.set()):
+        time.sleep(0.5)
+    assert not ended.is_set()
