@@ -14,8 +14,10 @@ configurations rotated from one repeat to the next) it measures:
   way back included); then ``run_sweep`` of all cases into a fresh ``--out`` folder, timed around the call: cases
   per minute, the in-worker wall time per case, and the scheduling overhead per case
   = workers x sweep wall / cases - median in-worker case time (what a case costs the sweep beyond its own run:
-  submitting, scheduling, sending the result files back, writing them, idle workers); the CPU this process (the
-  client and, for a LocalCluster, the scheduler) spent per case.
+  submitting, scheduling, sending the result files back, writing them, idle workers), and the same with the mean
+  in-worker time ("idle": the workers' time outside cases per case, never negative); the case's CPU time in the
+  worker against the bare one (the wall ratio rises when the cores are shared, the CPU ratio much less); the CPU
+  this process (the client and, for a LocalCluster, the scheduler) spent per case.
 Medians over the repeats; ratios to the bare case time and of 2 to 1 worker. Start-up and warm-up are not part
 of the per-case overhead. The figures are this machine's: with 2 cores, 2 workers compete with the client and
 the scheduler (and each other's plots and file writes) for the cores.
@@ -80,9 +82,10 @@ def bare_warm_up(task) -> float:
     return checked(run_case(task)["record"])["wall_time_s"]
 
 
-def bare_pass(tasks) -> list[float]:
-    """Every case run in this process: each record's wall_time_s."""
-    return [checked(run_case(task)["record"])["wall_time_s"] for task in tasks]
+def bare_pass(tasks) -> tuple[list[float], list[float]]:
+    """Every case run in this process: each record's wall_time_s and cpu_time_s."""
+    records = [checked(run_case(task)["record"]) for task in tasks]
+    return [r["wall_time_s"] for r in records], [r["cpu_time_s"] for r in records]
 
 
 # -- on Dask --------------------------------------------------------------------------------------------------
@@ -129,12 +132,18 @@ def sweep_figures(workers: int, cases: int, records, sweep_wall_s: float, client
                   shut_down_s: float, warm_ups) -> dict:
     in_worker = [r["wall_time_s"] for r in records]
     median_in_worker_s = statistics.median(in_worker)
+    # with the mean, the overhead is the workers' time outside cases per case: never negative (a worker runs its
+    # cases one after the other inside the sweep's wall time); the median's version can dip below 0 when the
+    # case times spread
+    idle_per_case_s = scheduling_overhead_s(workers, cases, sweep_wall_s, statistics.fmean(in_worker))
     per_worker = {}
     for r in records:
         per_worker[r["worker"]] = per_worker.get(r["worker"], 0) + 1
     return {"workers": workers, "cases": cases, "sweep_wall_s": sweep_wall_s,
             "cases_per_minute": 60.0 * cases / sweep_wall_s, "in_worker_median_s": median_in_worker_s,
             "overhead_per_case_s": scheduling_overhead_s(workers, cases, sweep_wall_s, median_in_worker_s),
+            "idle_per_case_s": idle_per_case_s,
+            "in_worker_cpu_median_s": statistics.median(r["cpu_time_s"] for r in records),
             "client_cpu_per_case_s": client_cpu_s / cases, "cases_per_worker": sorted(per_worker.values()),
             "cluster_start_up_s": start_up_s, "cluster_shut_down_s": shut_down_s,
             "warm_up_in_worker_s": statistics.median(w["in_worker_s"] for w in warm_ups),
@@ -176,18 +185,23 @@ def median_of(runs: list[dict], key: str) -> float:
     return statistics.median(r[key] for r in runs)
 
 
-MEDIAN_KEYS = ("sweep_wall_s", "cases_per_minute", "in_worker_median_s", "overhead_per_case_s",
+MEDIAN_KEYS = ("sweep_wall_s", "cases_per_minute", "in_worker_median_s", "overhead_per_case_s", "idle_per_case_s",
+               "in_worker_cpu_median_s",
                "client_cpu_per_case_s", "cluster_start_up_s", "cluster_shut_down_s", "warm_up_in_worker_s",
                "warm_up_round_trip_s")
 
 
-def summarize(args, bare_warm_up_s: float, bare: list[list[float]], dask_runs: dict) -> dict:
-    bare_case_s = statistics.median(statistics.median(p) for p in bare)
+def summarize(args, bare_warm_up_s: float, bare: list[tuple[list[float], list[float]]], dask_runs: dict) -> dict:
+    """Medians over the repeats (per bare pass: the median case), ratios to the bare case time."""
+    bare_case_s = statistics.median(statistics.median(wall) for wall, _ in bare)
+    bare_cpu_s = statistics.median(statistics.median(cpu) for _, cpu in bare)
     dask = {}
     for workers, runs in dask_runs.items():
         m = {key: median_of(runs, key) for key in MEDIAN_KEYS}
         m.update(overhead_over_bare=m["overhead_per_case_s"] / bare_case_s,
+                 idle_over_bare=m["idle_per_case_s"] / bare_case_s,
                  in_worker_over_bare=m["in_worker_median_s"] / bare_case_s,
+                 in_worker_cpu_over_bare=m["in_worker_cpu_median_s"] / bare_cpu_s,
                  warm_up_over_bare=m["warm_up_in_worker_s"] / bare_case_s,
                  bare_cases_per_minute_per_worker=60.0 / bare_case_s)
         dask[f"workers_{workers}"] = {"medians": m, "repeats": runs}
@@ -195,7 +209,8 @@ def summarize(args, bare_warm_up_s: float, bare: list[list[float]], dask_runs: d
     speed_up = (two["medians"]["cases_per_minute"] / one["medians"]["cases_per_minute"]) if one and two else None
     return {"settings": {"cases": args.cases, "end_time_s": args.end_time, "repeats": args.repeats,
                          "workers": list(args.workers), "base": str(BASE_FILE.relative_to(ROOT))},
-            "bare": {"warm_up_s": bare_warm_up_s, "median_case_s": bare_case_s, "passes_s": bare,
+            "bare": {"warm_up_s": bare_warm_up_s, "median_case_s": bare_case_s, "median_case_cpu_s": bare_cpu_s,
+                     "passes_s": [wall for wall, _ in bare], "passes_cpu_s": [cpu for _, cpu in bare],
                      "cases_per_minute": 60.0 / bare_case_s},
             "dask": dask, "speed_up_2_vs_1_worker": speed_up}
 
@@ -210,20 +225,25 @@ def print_result(result: dict) -> None:
     bare = result["bare"]
     print(f"sweep: {s['cases']} cases of {s['base']} (ramp angle 0..{MAX_RAMP_DEG:g} deg), {s['end_time_s']:g} s "
           f"simulated each; medians of {s['repeats']} repeats")
-    print(f"bare run_case in this process: {bare['median_case_s']:.3f} s per case (median), "
-          f"{bare['cases_per_minute']:.1f} cases/min; first case in the process (warm-up) {bare['warm_up_s']:.3f} s")
-    print(f"  {'workers':<8}{'cases/min':>10}{'x bare':>8}{'in-worker s':>12}{'x bare':>8}{'overhead ms':>12}"
-          f"{'x bare':>8}{'client cpu ms':>14}{'start-up s':>11}{'warm-up s':>10}{'x bare':>8}{'round trip s':>13}")
+    print(f"bare run_case in this process: {bare['median_case_s']:.3f} s per case (median; cpu "
+          f"{bare['median_case_cpu_s']:.3f} s), {bare['cases_per_minute']:.1f} cases/min; first case in the process "
+          f"(warm-up) {bare['warm_up_s']:.3f} s")
+    print(f"  {'workers':<8}{'cases/min':>10}{'x bare':>8}{'in-worker s':>12}{'x bare':>8}{'cpu x bare':>11}"
+          f"{'overhead ms':>12}{'x bare':>8}{'idle ms':>9}{'x bare':>8}{'client cpu ms':>14}{'start-up s':>11}"
+          f"{'warm-up s':>10}{'x bare':>8}{'round trip s':>13}")
     for name, d in result["dask"].items():
         f = d["medians"]
         print(f"  {name.split('_')[1]:<8}{f['cases_per_minute']:10.1f}"
               f"{f['cases_per_minute'] / bare['cases_per_minute']:8.2f}{f['in_worker_median_s']:12.3f}"
-              f"{f['in_worker_over_bare']:8.2f}{f['overhead_per_case_s'] * 1e3:12.1f}{f['overhead_over_bare']:8.3f}"
+              f"{f['in_worker_over_bare']:8.2f}{f['in_worker_cpu_over_bare']:11.2f}"
+              f"{f['overhead_per_case_s'] * 1e3:12.1f}{f['overhead_over_bare']:8.3f}"
+              f"{f['idle_per_case_s'] * 1e3:9.1f}{f['idle_over_bare']:8.3f}"
               f"{f['client_cpu_per_case_s'] * 1e3:14.1f}{f['cluster_start_up_s']:11.2f}"
               f"{f['warm_up_in_worker_s']:10.2f}{f['warm_up_over_bare']:8.2f}{f['warm_up_round_trip_s']:13.2f}")
-    print("  overhead per case = workers x sweep wall / cases - median in-worker case time (start-up and warm-up "
-          "excluded); client cpu: this process (client + scheduler) per case; warm-up: the first case on a fresh "
-          "worker, in the worker and submit-to-result")
+    print("  overhead per case = workers x sweep wall / cases - median in-worker case time; idle: the same with the "
+          "mean (the workers' time outside cases, per case); start-up and warm-up excluded from both; in-worker "
+          "cpu: the case's process_time; client cpu: this process (client + scheduler) per case; warm-up: the "
+          "first case on a fresh worker, in the worker and submit-to-result")
     if result["speed_up_2_vs_1_worker"] is not None:
         print(f"speed-up 2 vs 1 worker (cases/min): {result['speed_up_2_vs_1_worker']:.2f}")
 
@@ -232,7 +252,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cases", type=int, default=8, help="cases in the sweep (distinct ramp angles)")
     parser.add_argument("--end-time", type=float, default=1.0, help="simulated seconds per case")
-    parser.add_argument("--repeats", type=int, default=2, help="passes of every configuration, interleaved")
+    parser.add_argument("--repeats", type=int, default=3, help="passes of every configuration, interleaved")
     parser.add_argument("--workers", type=int, nargs="+", default=(1, 2), help="LocalCluster sizes to measure")
     parser.add_argument("--json", type=Path, help="also write the figures here")
     args = parser.parse_args(argv)

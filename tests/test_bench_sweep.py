@@ -42,12 +42,15 @@ def test_configurations_rotate_so_each_takes_every_place_once():
 
 
 def test_sweep_figures_from_records():
-    records = [{"wall_time_s": s, "worker": w} for s, w in ((1.0, "a"), (3.0, "b"), (2.0, "a"), (2.0, "a"))]
+    records = [{"wall_time_s": s, "cpu_time_s": s / 2, "worker": w}
+               for s, w in ((1.0, "a"), (3.0, "b"), (2.0, "a"), (2.0, "a"))]
     warm_ups = [{"in_worker_s": 5.0, "round_trip_s": 6.0}, {"in_worker_s": 7.0, "round_trip_s": 8.0}]
     f = bench.sweep_figures(2, 4, records, 5.0, 0.2, 3.0, 1.0, warm_ups)
     assert f["cases_per_minute"] == pytest.approx(48.0)  # 4 cases in 5 s
     assert f["in_worker_median_s"] == 2.0 and f["cases_per_worker"] == [1, 3]
     assert f["overhead_per_case_s"] == pytest.approx(2 * 5.0 / 4 - 2.0)
+    # 10 worker-seconds, 8 of them in cases: 0.5 s per case outside cases
+    assert f["idle_per_case_s"] == pytest.approx(0.5) and f["in_worker_cpu_median_s"] == 1.0
     assert f["client_cpu_per_case_s"] == pytest.approx(0.05)
     assert (f["warm_up_in_worker_s"], f["warm_up_round_trip_s"]) == (6.0, 7.0)
 
@@ -56,11 +59,14 @@ def test_summary_ratios_to_the_bare_time():
     args = bench.argparse.Namespace(cases=4, end_time=0.5, repeats=2, workers=(1, 2))
     runs = {w: [dict.fromkeys(bench.MEDIAN_KEYS, 1.0) | {"cases_per_minute": cpm, "overhead_per_case_s": 0.25}
                 for cpm in (10.0 * w, 30.0 * w)] for w in (1, 2)}
-    result = bench.summarize(args, 9.0, [[2.0, 2.0, 1.0, 9.0], [2.0, 4.0, 4.0, 4.0]], runs)
+    bare = [([2.0, 2.0, 1.0, 9.0], [1.0] * 4), ([2.0, 4.0, 4.0, 4.0], [0.5] * 4)]
+    result = bench.summarize(args, 9.0, bare, runs)
     assert result["bare"]["median_case_s"] == 3.0  # medians 2 and 4 per pass
+    assert result["bare"]["median_case_cpu_s"] == 0.75
     assert result["bare"]["cases_per_minute"] == pytest.approx(20.0)
     one = result["dask"]["workers_1"]["medians"]
     assert one["cases_per_minute"] == 20.0 and one["overhead_over_bare"] == pytest.approx(0.25 / 3.0)
+    assert one["in_worker_cpu_over_bare"] == pytest.approx(1.0 / 0.75)
     assert result["speed_up_2_vs_1_worker"] == pytest.approx(2.0)
 
 
@@ -71,6 +77,7 @@ def test_one_timed_sweep_on_one_worker(tmp_path):
     assert f["cases_per_worker"] == [2] and len(f["warm_ups"]) == 1
     assert f["cases_per_minute"] == pytest.approx(120.0 / f["sweep_wall_s"])
     assert f["overhead_per_case_s"] == pytest.approx(f["sweep_wall_s"] / 2 - f["in_worker_median_s"])
+    assert f["idle_per_case_s"] >= 0.0
     assert f["warm_ups"][0]["round_trip_s"] >= f["warm_ups"][0]["in_worker_s"] > 0
     assert f["cluster_start_up_s"] > 0 and f["client_cpu_per_case_s"] > 0
     records = [json.loads((out / "cases" / t.case_id / "case.json").read_text()) for t in tasks]
@@ -91,6 +98,7 @@ def test_whole_run_on_tiny_sizes(tmp_path, capsys):
     assert result["settings"] == {"cases": 2, "end_time_s": TINY_END_TIME_S, "repeats": 1, "workers": [1],
                                   "base": "examples/paper_rover.yaml"}
     assert len(result["bare"]["passes_s"]) == 1 and len(result["bare"]["passes_s"][0]) == 2
+    assert len(result["bare"]["passes_cpu_s"][0]) == 2
     medians = result["dask"]["workers_1"]["medians"]
     assert set(bench.MEDIAN_KEYS) <= set(medians)
     assert medians["overhead_over_bare"] == pytest.approx(medians["overhead_per_case_s"]
