@@ -164,7 +164,9 @@ def configurations(worker_counts, repeat: int) -> list:
 
 
 def measure(args, tmp: Path) -> dict:
-    quiet_dask_logs()
+    import distributed  # noqa: F401 - its import sets the "distributed" log level: quiet it afterwards
+
+    quiet_dask_logs()  # the nanny's "still alive after 4 s, killing" on a slow shut-down: not part of the table
     spec, base_data, tasks = load_benchmark_sweep(args.cases, args.end_time)
     bare_warm_up_s = bare_warm_up(tasks[0])
     bare, dask_runs = [], {w: [] for w in args.workers}
