@@ -70,6 +70,7 @@ def test_summary_ratios_to_the_bare_time():
     assert result["speed_up_2_vs_1_worker"] == pytest.approx(2.0)
 
 
+@pytest.mark.filterwarnings("ignore:Port 8787 is already in use")  # another cluster on this machine has it
 def test_one_timed_sweep_on_one_worker(tmp_path):
     spec, base_data, tasks = bench.load_benchmark_sweep(2, TINY_END_TIME_S)
     out = tmp_path / "sweep"
