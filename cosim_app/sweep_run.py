@@ -465,4 +465,6 @@ def _progress_bar(keys) -> threading.Thread:
 def quiet_dask_logs() -> None:
     """Dask's own warnings (a worker restarted, a task recomputed) go to the log, not between the progress bar's
     updates: the sweep reports lost cases itself."""
+    import distributed  # noqa: F401 - its import sets its loggers' levels from its config: after it, ours
+
     logging.getLogger("distributed").setLevel(logging.ERROR)
