@@ -125,7 +125,8 @@ def parse_experiment(data, path: Path) -> Experiment:
     end_time = top.number("end_time_s", field_bounds(SimulationSettings, "end_time_s"),
                           _scenario(base, scenario_path.parent).simulation.end_time_s)
     check_end_time(base, scenario_path.parent, end_time, "end_time_s")
-    traction = read_traction(top.section("traction"))
+    # false: no rig check (a sweep over many soils may not want its minutes per case)
+    traction = None if top.raw("traction", None) is False else read_traction(top.section("traction"))
     name = top.string("name", path.stem)
     top.string("description", "")
     top.done()

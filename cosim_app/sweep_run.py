@@ -335,8 +335,10 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, timeou
     with dask.config.set(DASK_CONFIG):
         if scheduler is None:
             n = workers or os.cpu_count() or 1
+            # no dashboard; its HTTP server (health routes) on a free loopback port, not a fixed 8787 another takes
             with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                              dashboard_address=None) as cluster, Client(cluster) as client:
+                              dashboard_address="127.0.0.1:0", scheduler_kwargs={"dashboard": False}) as cluster, \
+                    Client(cluster) as client:
                 yield client
             return
         try:

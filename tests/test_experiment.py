@@ -353,3 +353,8 @@ def test_scenario_overrides_are_merged_into_the_base_scenario(tmp_path):
 def test_bad_scenario_overrides_are_named(tmp_path, overrides, fragment):
     error = load_error(write_experiment(tmp_path, scenario_overrides=overrides))
     assert error.path == "scenario_overrides" and fragment in str(error)
+
+
+def test_traction_false_switches_the_rig_check_off(tmp_path):
+    assert load_experiment(write_experiment(tmp_path, traction=False)).traction is None
+    assert load_experiment(write_experiment(tmp_path)).traction is not None  # the default: on
