@@ -14,6 +14,9 @@
 #   ishigami2007_regolith_simulant - a lunar regolith simulant with twice the nominal shear deformation
 #                                    modulus (K 36 mm): the same thrust needs more slip; the weakest here
 #
+# With the SCM front wheel the Bekker rear wheel runs in the SCM wheel's rut, whose grouser marks tilt the
+# single-point tier's contact plane by tens of degrees either way; that rover stalls at lower slopes.
+#
 # Run: cosim sweep examples/sweeps/traversability.yaml --out results/sweeps/traversability --workers 2
 # Cost: 36 cases (6 x 3 x 2): 325 s with --workers 2 (5.8 min for the whole command, cluster start
 # included) on 2 shared cores (Intel Xeon @ 2.0 GHz, other jobs running); cpu/sim of the stepping about

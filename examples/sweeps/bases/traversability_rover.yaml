@@ -1,8 +1,8 @@
 # The paper rover of examples/paper_rover.yaml (Table 1 wheels, 50 kg on the single track, lunar gravity,
 # both wheels Bekker) with the slope starting right in front of it, so that it climbs from the start
 # instead of crossing 1 m of flat first: the ramp's foot is 30 mm ahead of the front wheel's centre, and
-# the upright wheel resting on the flat clears every slope up to 25 deg (it would touch one of angle a
-# from R tan(a/2) = 27.7 mm at 25 deg). The rear wheel reaches the foot after 0.53 m of travel. The base of
+# the upright wheel resting on the flat clears every slope up to 25 deg (a slope of angle a whose foot is
+# nearer than R tan(a/2) would reach into it: 27.7 mm at 25 deg). The rear wheel reaches the foot after 0.53 m of travel. The base of
 # examples/sweeps/traversability.yaml and soil_monte_carlo.yaml; on its own:
 # cosim run examples/sweeps/bases/traversability_rover.yaml
 name: traversability_rover
