@@ -3,6 +3,8 @@
 A sweep file is YAML (the scenario loader: duplicate keys refused, ``1e-3`` a number)::
 
     base: ../paper_rover.yaml          # a scenario, rig or experiment file, relative to the sweep file
+    set:                               # optional: the same values for every case
+      simulation.end_time_s: 10
     grid:                              # full factorial: every combination
       terrain.ramp_angle_deg: [0, 10, 20]
       rover.wheels[0].contact.type: [bekker, scm]
@@ -19,7 +21,7 @@ A sweep file is YAML (the scenario loader: duplicate keys refused, ``1e-3`` a nu
 Key paths are those of ``cosim run --set`` (cosim_app.overrides): mapping keys joined by dots, list items
 by index, e.g. ``rover.wheels[0].contact.type``. A path may appear in one section only, and no path may lie
 under another (``terrain.soil`` and ``terrain.soil.n``), since the case would then depend on the order the
-values are set in. The base file's own checks judge the values: a case is the base data with its values
+values are set in. ``set`` values are set first, then the case's. The base file's own checks judge the values: a case is the base data with its values
 set, checked like any scenario when it runs.
 
 Distributions: ``uniform`` (low, high), ``normal`` (mean, std), ``lognormal`` (mean_log, sigma_log: the
@@ -91,6 +93,7 @@ class MonteCarlo:
 @dataclass(frozen=True)
 class SweepSpec:
     base: Path  # the base file, resolved against the sweep file's folder
+    fixed: tuple[tuple[str, Any], ...] = ()  # ``set``: (key path, value) for every case
     grid: tuple[tuple[str, tuple], ...] = ()
     zip: tuple[tuple[str, tuple], ...] = ()
     monte_carlo: MonteCarlo | None = None
@@ -124,7 +127,7 @@ def parse_sweep(data, sweep_dir: Path = Path(".")) -> SweepSpec:
     base = Path(sweep_dir) / top.string("base")
     if not base.is_file():
         raise ConfigError("base", f"base file not found: {base}")
-    spec = SweepSpec(base=base, grid=_read_lists(top, "grid"), zip=_read_lists(top, "zip"),
+    spec = SweepSpec(base=base, fixed=_read_fixed(top), grid=_read_lists(top, "grid"), zip=_read_lists(top, "zip"),
                      monte_carlo=_read_monte_carlo(top), time_limit_s=_read_time_limit(top))
     top.done()
     _check_equal_lengths(spec.zip)
@@ -136,6 +139,15 @@ def parse_sweep(data, sweep_dir: Path = Path(".")) -> SweepSpec:
 
 def _read_time_limit(top: _Section) -> float | None:
     return top.number("time_limit_s", {"min_exclusive": 0.0}) if top.has("time_limit_s") else None
+
+
+def _read_fixed(top: _Section) -> tuple[tuple[str, Any], ...]:
+    if not top.has("set"):
+        return ()
+    mapping = _mapping(top.raw("set"), "set")
+    for path in mapping:
+        _check_key_path("set", path)
+    return tuple(mapping.items())
 
 
 def _read_lists(top: _Section, section: str) -> tuple[tuple[str, tuple], ...]:
@@ -231,7 +243,7 @@ def _check_paths_apart(spec: SweepSpec) -> None:
 
 def _named_paths(spec: SweepSpec) -> list[tuple[str, list]]:
     draws = spec.monte_carlo.parameters if spec.monte_carlo else ()
-    sections = [("grid", spec.grid), ("zip", spec.zip), ("monte_carlo.parameters", draws)]
+    sections = [("set", spec.fixed), ("grid", spec.grid), ("zip", spec.zip), ("monte_carlo.parameters", draws)]
     return [(f"{section}.{path}", _steps(path)) for section, entries in sections for path, _ in entries]
 
 
@@ -244,7 +256,7 @@ def expand_cases(spec: SweepSpec) -> list[Case]:
         for zipped in _zip_assignments(spec.zip)
         for drawn in _draw_assignments(spec.monte_carlo)
     ]
-    return [Case(i, tuple((path, copy.deepcopy(value)) for path, value in c), dict(copy.deepcopy(c)))
+    return [Case(i, tuple((path, copy.deepcopy(value)) for path, value in (*spec.fixed, *c)), dict(copy.deepcopy(c)))
             for i, c in enumerate(combinations)]
 
 

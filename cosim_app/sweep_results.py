@@ -13,8 +13,10 @@ time (the start-up transient left out):
 * ``rolling_speed_m_per_s`` — the wheels' measured mean |spin| R over the window;
 * ``stalled`` — ``speed_m_per_s < STALL_FRACTION * rim_speed_m_per_s`` (cosim_app.experiment.CLIMB_FRACTION);
   None if either is unknown or the rim speed is zero;
-* per wheel ``<wheel>.contact`` and the window means of ``<wheel>.slip``, ``<wheel>.sinkage_m`` and
-  ``<wheel>.wheel_load_N`` (timeseries.csv's columns);
+* per wheel ``<wheel>.contact`` and the window means of ``<wheel>.slip`` (timeseries.csv), and of
+  ``<wheel>.sinkage_m``, ``<wheel>.wheel_load_N`` and ``<wheel>.tractive_force_N`` as the experiment defines
+  them for every tier alike (cosim_app.experiment.wheel_signals): the rim's depth below the undisturbed
+  surface, and the contact force resolved normal to and along that surface under the wheel;
 * ``window_start_s``, ``window_end_s``; ``distance_m`` (the chassis' x travel over the whole record);
   ``simulated_time_s`` and ``cpu_per_sim`` (summary.json; cpu time of the stepping per simulated second).
 
@@ -51,7 +53,9 @@ TABLE_CSV = "sweep.csv"
 TABLE_PARQUET = "sweep.parquet"
 CASE_COLUMNS = ("case", "case_id", "status", "error")  # first in the table; then the varied values, the figures
 LAST_COLUMNS = ("wall_time_s",)
-WHEEL_QUANTITIES = ("slip", "sinkage_m", "wheel_load_N")
+WHEEL_QUANTITIES = ("slip", "sinkage_m", "wheel_load_N", "tractive_force_N")
+# against the undisturbed surface under the wheel, from the recorded wrench and position (experiment.wheel_signals)
+SURFACE_QUANTITIES = ("sinkage_m", "wheel_load_N", "tractive_force_N")
 NORMALISED = ".normalised"  # the suffix of an experiment's normalised figures
 
 
@@ -81,9 +85,21 @@ def scenario_figures(task, run_dir: Path, result=None) -> list[dict]:
     row.update({"distance_m": float(series["chassis.x_m"][-1] - series["chassis.x_m"][0]),
                 "simulated_time_s": summary.get("simulated_time_s", float(t[-1] - t[0])),
                 "cpu_per_sim": summary.get("cpu_per_sim")})
+    signals = _surface_signals(run_dir, wheels)
     for wheel in wheels:
-        row.update(_wheel_figures(series, window, wheel))
+        row.update(_wheel_figures(series, window, wheel, signals))
     return [row]
+
+
+def _surface_signals(run_dir: Path, wheels) -> dict | None:
+    """Load, tractive force and sinkage against the undisturbed surface (the experiment's definitions), the same
+    for every tier: the slaves' own diagnostics differ (SCM's load is vertical, Bekker's normal to its contact
+    plane, which tilts in a rut). None without terrain_start.npz."""
+    from .experiment import wheel_signals
+
+    if not (run_dir / "terrain_start.npz").is_file():
+        return None
+    return wheel_signals(run_dir, {w.wheel_id: w.geometry["radius_m"] for w in wheels})
 
 
 def _motion_figures(series, window) -> dict:
@@ -109,11 +125,14 @@ def _rim_figures(series, window, wheels, speed) -> dict:
     return {"rim_speed_m_per_s": rim, "rolling_speed_m_per_s": float(np.mean(rolling)), "stalled": stalled}
 
 
-def _wheel_figures(series, window, wheel) -> dict:
+def _wheel_figures(series, window, wheel, signals) -> dict:
     w = wheel.wheel_id
     row = {f"{w}.contact": wheel.contact.type}
     for quantity in WHEEL_QUANTITIES:
-        values = series[f"{w}.{quantity}"][window] if series.has(f"{w}.{quantity}") else np.array([np.nan])
+        if quantity in SURFACE_QUANTITIES:
+            values = signals[w][quantity][window] if signals is not None else np.array([np.nan])
+        else:
+            values = series[f"{w}.{quantity}"][window] if series.has(f"{w}.{quantity}") else np.array([np.nan])
         row[f"{w}.{quantity}"] = float(np.nanmean(values)) if np.isfinite(values).any() else None
     return row
 

@@ -331,3 +331,33 @@ def test_a_key_path_that_cannot_be_followed_stops_the_sweep_before_any_cluster(t
     assert proc.stderr.strip().splitlines()[-1].startswith("error:") and "rover.wheels[7]" in proc.stderr
     assert "no item [7]" in proc.stderr
     assert not (tmp_path / "out" / "cases").exists()
+
+
+def test_set_values_go_into_every_case_first_and_are_not_varied():
+    spec = parse_sweep(sweep(set={"simulation.end_time_s": 3.0, "terrain.soil.preset": "wong_LETE_sand"},
+                             grid={"terrain.ramp_angle_deg": [0, 10]}))
+    cases = expand_cases(spec)
+    assert [c.overrides for c in cases] == [
+        (("simulation.end_time_s", 3.0), ("terrain.soil.preset", "wong_LETE_sand"), ("terrain.ramp_angle_deg", v))
+        for v in (0, 10)]
+    assert [c.parameters for c in cases] == [{"terrain.ramp_angle_deg": 0}, {"terrain.ramp_angle_deg": 10}]
+    assert spec.varied_paths() == ["terrain.ramp_angle_deg"]
+    data = resolved_case_data(load_yaml(EXAMPLES / "paper_rover.yaml"), cases[1])
+    assert data["simulation"]["end_time_s"] == 3.0 and data["terrain"]["soil"]["preset"] == "wong_LETE_sand"
+
+
+@pytest.mark.parametrize("sections, where", [
+    ({"set": {"terrain.ramp_angle_deg": 5}, "grid": {"terrain.ramp_angle_deg": [0, 10]}}, "grid.terrain.ramp_angle_deg"),
+    ({"set": {"terrain.soil": {"n": 1}}, "grid": {"terrain.soil.n": [0.8, 0.9]}}, "grid.terrain.soil.n"),
+    ({"set": ["terrain.soil.n"], "grid": {"terrain.soil.n": [0.8]}}, "set"),
+    ({"set": {"terrain..n": 1}, "grid": {"terrain.soil.n": [0.8]}}, "set.terrain..n"),
+])
+def test_set_paths_are_checked_like_the_varied_ones(sections, where):
+    with pytest.raises(ConfigError) as info:
+        parse_sweep(sweep(**sections))
+    assert info.value.path == where and "\n" not in str(info.value)
+
+
+def test_set_alone_varies_nothing():
+    with pytest.raises(ConfigError, match="varies nothing"):
+        parse_sweep(sweep(set={"simulation.end_time_s": 3.0}))

@@ -97,14 +97,27 @@ def test_scenario_figures_equal_the_steady_window_of_the_timeseries(grid):
         assert f["window_start_s"] == pytest.approx(window["time_s"].iloc[0])
         for wheel in ("front", "rear"):
             assert f[f"{wheel}.contact"] == run.cases[k].parameters[CONTACT]
-            for quantity in ("slip", "sinkage_m", "wheel_load_N"):
-                assert f[f"{wheel}.{quantity}"] == pytest.approx(window[f"{wheel}.{quantity}"].mean(), rel=1e-9)
+            assert f[f"{wheel}.slip"] == pytest.approx(window[f"{wheel}.slip"].mean(), rel=1e-9)
+            if run.cases[k].parameters[SLOPE] == 0:  # flat at height 0: the surface's normal is z
+                assert f[f"{wheel}.wheel_load_N"] == pytest.approx(window[f"{wheel}.force_z_N"].mean(), rel=1e-9)
+                assert f[f"{wheel}.tractive_force_N"] == pytest.approx(window[f"{wheel}.force_x_N"].mean(), rel=1e-9)
+                assert f[f"{wheel}.sinkage_m"] == pytest.approx((0.125 - window[f"{wheel}.z_m"]).clip(lower=0).mean(),
+                                                                rel=1e-9)
         summary = json.loads((case_dir(out, run, k) / "summary.json").read_text())
         assert f["cpu_per_sim"] == summary["cpu_per_sim"] and f["simulated_time_s"] == summary["simulated_time_s"]
         x = pd.read_csv(case_dir(out, run, k) / "timeseries.csv")["chassis.x_m"]
         assert f["distance_m"] == pytest.approx(x.iloc[-1] - x.iloc[0])
         if record_of(run, k)["status"] != "ok":  # stopped early (sliding off the steep slope): from the part it ran
             assert f["window_end_s"] < END_TIME_S
+
+
+def test_on_the_flat_the_wheels_carry_the_rovers_weight(grid):
+    _, run, _, _ = grid
+    weight_N = (46.0 + 2 * 2.0) * 1.62  # the paper rover's single track (chassis + two wheels) in lunar gravity
+    for case in run.cases:
+        if case.parameters[SLOPE] == 0:
+            f = record_of(run, case.index)["figures"][0]
+            assert f["front.wheel_load_N"] + f["rear.wheel_load_N"] == pytest.approx(weight_N, rel=0.03)
 
 
 def test_the_steep_case_stalls_and_the_flat_one_rolls(grid):

@@ -9,15 +9,16 @@
 # The full 34 s runs are kept: the weaker soils need them to bring the rover onto the slope (the climb
 # verdict says "not fully on the slope" otherwise; on the Ishigami simulant the SCM-SCM rover digs in on
 # the flat and never gets there), and a shorter run would not be the paper's experiment.
-# The traction rig cannot be switched off from the file (the experiment reader always runs it; traction:
-# null gives its defaults), so each case also runs its rig sweep: 15 rig runs (3 two-pass contact pairs x
-# 5 slips), about half of a case's cpu time (paper_table1: rig stepping 108 s, the three rover runs 51 s,
-# the rest plots and set-up).
+# The experiment's traction rig check is switched off (set: traction: false): it would add 15 rig runs
+# per case (3 two-pass contact pairs x 5 slips), about half of a case's cpu time; the comparison of the
+# three setups is the rover runs'.
 #
 # Run: cosim sweep examples/sweeps/paper_soils.yaml --out results/sweeps/paper_soils --workers 2
 # Cost: 3 cases, each a whole experiment of 170-220 s cpu time: 749 s with --workers 2 (12.8 min for the
 # whole command; the third case runs alone) on 2 shared cores (Intel Xeon @ 2.0 GHz, other jobs running:
 # a case took 250-550 s of wall time).
 base: ../experiment/paper_experiment.yaml
+set:
+  traction: false
 grid:
   scenario_overrides.terrain.soil.preset: [paper_table1, lunar_nominal_bekker, ishigami2007_regolith_simulant]
