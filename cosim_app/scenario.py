@@ -198,8 +198,9 @@ def assemble_scenario(scenario: Scenario) -> RunParts:
                     scenario.terrain_snapshot_every_s, observers=(guard,))
 
 
-def run_scenario(scenario: Scenario, out_dir=None, progress: bool = True, extra_observers=()) -> dict:
+def run_scenario(scenario: Scenario, out_dir=None, progress: bool = True, extra_observers=(), plots: bool = True) -> dict:
     """Run a scenario; stream the CSV into ``out_dir`` and write summary.json (also when it fails).
+    ``plots=False``: no PNGs (a sweep's many cases; `cosim plot DIR` draws them later).
 
     ``run.log`` in ``out_dir`` collects the run's log, FMU log messages included (logger ``cosim``).
     """
@@ -207,10 +208,10 @@ def run_scenario(scenario: Scenario, out_dir=None, progress: bool = True, extra_
              f"({', '.join(f'{w.wheel_id}={w.contact.type}' for w in scenario.wheels)}), "
              f"{scenario.simulation.n_steps} steps of {scenario.simulation.communication_step_s:g} s")
     return run_logged(out_dir or scenario.output_dir, intro, lambda: assemble_scenario(scenario), progress,
-                      extra_observers)
+                      extra_observers, plots)
 
 
-def run_logged(out_dir, intro: str, assemble, progress: bool = True, extra_observers=()) -> dict:
+def run_logged(out_dir, intro: str, assemble, progress: bool = True, extra_observers=(), plots: bool = True) -> dict:
     """Assemble (``assemble() -> RunParts``) and run, logging both into ``out_dir/run.log``; an earlier run's
     files in ``out_dir`` are first moved into ``previous/<time>/`` (cosim_app.run_folder says why)."""
     out = Path(out_dir)
@@ -229,7 +230,7 @@ def run_logged(out_dir, intro: str, assemble, progress: bool = True, extra_obser
         log.info("%s", intro)
         if previous is not None:
             log.info("the earlier run's results in this folder were moved to %s", previous)
-        summary = run_parts(assemble(), out, progress, extra_observers)
+        summary = run_parts(assemble(), out, progress, extra_observers, plots)
         log.info("finished: %s", summary["status"])
         return summary
     except BaseException as exc:
@@ -240,7 +241,7 @@ def run_logged(out_dir, intro: str, assemble, progress: bool = True, extra_obser
         handler.close()
 
 
-def run_parts(parts: RunParts, out: Path, progress: bool = True, extra_observers=()) -> dict:
+def run_parts(parts: RunParts, out: Path, progress: bool = True, extra_observers=(), plots: bool = True) -> dict:
     """Run assembled parts: the CSV, terrain snapshots and summary.json in ``out``.
 
     summary.json is written however the run ends: status ``ok``, ``failed`` (the error) or ``interrupted``
@@ -305,7 +306,8 @@ def run_parts(parts: RunParts, out: Path, progress: bool = True, extra_observers
         }
         summary = _finite_or_null(summary)
         _write_summary(out / "summary.json", summary, error)
-        _draw_plots(out, snapshots, summary, error)
+        if plots:
+            _draw_plots(out, snapshots, summary, error)
     return summary
 
 

@@ -17,6 +17,8 @@ A sweep file is YAML (the scenario loader: duplicate keys refused, ``1e-3`` a nu
       parameters:
         terrain.soil.n: {distribution: uniform, low: 0.66, high: 1.0}
     time_limit_s: 600                  # per case (optional: no limit)
+    case_plots: false                  # each case's run_plots.png and terrain_final.png (default false: they
+                                       # cost most of a short case; `cosim plot DIR/cases/<id>` draws them)
 
 Key paths are those of ``cosim run --set`` (cosim_app.overrides): mapping keys joined by dots, list items
 by index, e.g. ``rover.wheels[0].contact.type``. A path may appear in one section only, and no path may lie
@@ -98,6 +100,7 @@ class SweepSpec:
     zip: tuple[tuple[str, tuple], ...] = ()
     monte_carlo: MonteCarlo | None = None
     time_limit_s: float | None = None
+    case_plots: bool = False
 
     def varied_paths(self) -> list[str]:
         draws = self.monte_carlo.parameters if self.monte_carlo else ()
@@ -128,7 +131,8 @@ def parse_sweep(data, sweep_dir: Path = Path(".")) -> SweepSpec:
     if not base.is_file():
         raise ConfigError("base", f"base file not found: {base}")
     spec = SweepSpec(base=base, fixed=_read_fixed(top), grid=_read_lists(top, "grid"), zip=_read_lists(top, "zip"),
-                     monte_carlo=_read_monte_carlo(top), time_limit_s=_read_time_limit(top))
+                     monte_carlo=_read_monte_carlo(top), time_limit_s=_read_time_limit(top),
+                     case_plots=top.boolean("case_plots", False))
     top.done()
     _check_equal_lengths(spec.zip)
     _check_paths_apart(spec)

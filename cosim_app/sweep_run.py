@@ -69,6 +69,7 @@ class CaseTask:
     data: dict  # the base file's data with the case's values set
     base_file: str  # absolute: relative paths in the data resolve against its folder
     time_limit_s: float | None = None
+    case_plots: bool = False  # a scenario case's PNGs (rig and experiment cases always draw theirs)
 
 
 @dataclass
@@ -206,7 +207,7 @@ def _run_scenario(task: CaseTask, run_dir: Path):
 
     base = Path(task.base_file)
     scenario = parse_scenario(task.data, base.parent, base.stem)
-    return run_scenario(scenario, run_dir, progress=False), list(scenario.warnings)
+    return run_scenario(scenario, run_dir, progress=False, plots=task.case_plots), list(scenario.warnings)
 
 
 def _run_rig(task: CaseTask, run_dir: Path):
@@ -270,7 +271,7 @@ def plan_cases(spec: SweepSpec, base_data) -> tuple[str, list[SweepCase], dict[s
         data = resolved_case_data(base_data, case)
         cid = case_id(data, spec.base.parent)
         cases.append(SweepCase(case.index, cid, case.parameters, case.overrides))
-        tasks.setdefault(cid, CaseTask(cid, kind, data, base_file, spec.time_limit_s))
+        tasks.setdefault(cid, CaseTask(cid, kind, data, base_file, spec.time_limit_s, spec.case_plots))
     return kind, cases, tasks
 
 

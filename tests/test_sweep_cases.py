@@ -361,3 +361,10 @@ def test_set_paths_are_checked_like_the_varied_ones(sections, where):
 def test_set_alone_varies_nothing():
     with pytest.raises(ConfigError, match="varies nothing"):
         parse_sweep(sweep(set={"simulation.end_time_s": 3.0}))
+
+
+def test_case_plots_default_off_and_must_be_a_boolean():
+    assert parse_sweep(sweep(grid={"terrain.ramp_angle_deg": [0]})).case_plots is False
+    assert parse_sweep(sweep(grid={"terrain.ramp_angle_deg": [0]}, case_plots=True)).case_plots is True
+    with pytest.raises(ConfigError, match="case_plots: expected true or false"):
+        parse_sweep(sweep(grid={"terrain.ramp_angle_deg": [0]}, case_plots="yes"))
