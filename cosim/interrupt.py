@@ -8,14 +8,16 @@ signal before the run has acted on the first raises KeyboardInterrupt at once, s
 stopped; once the run is saving its results, further signals are only noted.
 
 A wall-clock time limit (``time_limit``, a sweep case's) stops the runs of one thread the same way: a timer
-notes the limit for that thread, and the orchestrator's once-per-step check raises ``TimeLimitExceeded``.
-Per thread, because a Dask worker may run several cases at once, each with its own limit.
+notes the limit for that thread, and the orchestrator's once-per-step check raises ``TimeLimitExceeded``;
+``stop_thread`` is the general form (a sweep stops its cancelled cases with it). Per thread, because a Dask
+worker may run several cases at once.
 """
 from __future__ import annotations
 
 import contextlib
 import signal
 import threading
+from typing import Callable
 
 from .errors import Interrupted, TimeLimitExceeded
 
@@ -30,16 +32,21 @@ class _Pending:
     stopping = False  # the run has acted on the signal and is saving its results
 
     def __init__(self):
-        self.limits_reached: dict[int, float] = {}  # thread ident -> its time limit (s), once reached
+        # thread ident -> the error its runs stop with, given the time: a time limit reached, a cancelled case
+        self.thread_stops: dict[int, Callable[[float], Interrupted]] = {}
 
     def raise_if_stopping(self, t_s: float) -> None:
-        """Called at a step once a signal was noted or some thread's limit reached (the orchestrator checks
-        both attributes inline, every step): raises the signal's Interrupted, or this thread's TimeLimitExceeded."""
+        """Called at a step once a signal was noted or some thread asked to stop (the orchestrator checks both
+        attributes inline, every step): raises the signal's Interrupted, or this thread's own stop."""
         if self.signal_name is not None:
             raise self.stop(t_s)
-        limit = self.limits_reached.get(threading.get_ident())
-        if limit is not None:
-            raise TimeLimitExceeded(limit, t_s)
+        stop = self.thread_stops.get(threading.get_ident())
+        if stop is not None:
+            raise stop(t_s)
+
+    def stop_thread(self, thread: int, error: Callable[[float], Interrupted]) -> None:
+        """Runs in ``thread`` stop at their next step with ``error(t_s)`` (until that thread's block clears it)."""
+        self.thread_stops[thread] = error
 
     def note(self, signum, frame) -> None:
         """The handler: the first signal is noted; a second one stops at once, unless the run is already
@@ -90,11 +97,11 @@ def time_limit(seconds: float | None):
         yield
         return
     thread = threading.get_ident()
-    timer = threading.Timer(seconds, PENDING.limits_reached.__setitem__, (thread, seconds))
+    timer = threading.Timer(seconds, PENDING.stop_thread, (thread, lambda t_s: TimeLimitExceeded(seconds, t_s)))
     timer.daemon = True
     timer.start()
     try:
         yield
     finally:
         timer.cancel()
-        PENDING.limits_reached.pop(thread, None)
+        PENDING.thread_stops.pop(thread, None)

@@ -178,7 +178,7 @@ class FixedStepOrchestrator:
     def macro_step(self, n: int) -> None:
         t = self.time(n)
         # a signal or a time limit (cosim.interrupt): stop here, in plain Python
-        if PENDING.signal_name is not None or PENDING.limits_reached:
+        if PENDING.signal_name is not None or PENDING.thread_stops:
             PENDING.raise_if_stopping(t)
         states = self.master.wheel_states(t)
         self._check_on_terrain(states, t)

@@ -115,7 +115,7 @@ class RealTimeOrchestrator(FixedStepOrchestrator):
 
     def macro_step(self, n: int) -> None:
         t = self.time(n)
-        if PENDING.signal_name is not None or PENDING.limits_reached:
+        if PENDING.signal_name is not None or PENDING.thread_stops:
             PENDING.raise_if_stopping(t)
         slot_s = self._slot_start(n)
         begun_s = wait_until(slot_s)

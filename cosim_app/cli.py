@@ -309,7 +309,7 @@ def _validate_serve(path, data) -> int:
 def _sweep(args) -> int:
     from .sweep import load_sweep
     from .sweep_report import write_sweep_results
-    from .sweep_run import dask_client, plan_cases, quiet_dask_logs, run_sweep
+    from .sweep_run import cluster_facts, dask_client, plan_cases, quiet_dask_logs, run_sweep
 
     out = Path(args.out or f"results/sweeps/{Path(args.sweep).stem}")
     try:
@@ -323,6 +323,7 @@ def _sweep(args) -> int:
         with _claimed_out_dir(out, "--out", SWEEP_OUTPUTS):
             quiet_dask_logs()
             with dask_client(args.scheduler, args.workers) as client:
+                _warn_about_retries(cluster_facts(client))
                 run = run_sweep(spec, base_data, out, client, progress=not args.quiet,
                                 rerun_failed=args.rerun_failed, on_record=_print_case_problem)
             written = write_sweep_results(run, spec, out)
@@ -330,7 +331,7 @@ def _sweep(args) -> int:
         return _report(args.sweep, exc, out)
     counts = {s: sum(r["status"] == s for r in run.records.values()) for s in ("ok", "failed", "bad_input", "timeout", "lost")}
     print(f"{len(run.records)} of {len(tasks)} distinct cases have results ({run.skipped} from an earlier run, {run.ran} "
-          f"run now in {run.wall_time_s:.1f} s on {run.cluster['workers']} workers): "
+          f"run now in {run.wall_time_s:.1f} s on {run.cluster['workers']} worker{'s' * (run.cluster['workers'] != 1)}): "
           + ", ".join(f"{n} {s}" for s, n in counts.items() if n))
     print(f"results in {out}/ ({', '.join(written)}; cases/<case_id>/)")
     if run.interrupted:
@@ -362,6 +363,15 @@ def _validate_sweep(path, data) -> int:
     print(f"{path}: ok (sweep of the {kind} {spec.base}: {len(cases)} cases, {len(tasks)} distinct, each passes the "
           f"{kind}'s checks; run it with `cosim sweep {path}`)")
     return 0
+
+
+def _warn_about_retries(facts: dict) -> None:
+    """A scheduler of one's own may retry a lost case more often than once (Dask's default is 3)."""
+    allowed = facts.get("allowed_failures")
+    if allowed is not None and allowed != 1:
+        print(f"warning: the scheduler at {facts['scheduler']} retries a case whose worker died {allowed} times "
+              f"(distributed.scheduler.allowed-failures); start it with DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=1 "
+              f"to retry once", file=sys.stderr)
 
 
 def _print_case_problem(record) -> None:

@@ -311,8 +311,8 @@ def case_id(resolved_data, base_dir: Path | None = None) -> str:
 
 
 def referenced_files(data, base_dir: Path) -> dict[str, str]:
-    """Every string in ``data`` that names an existing file (relative to ``base_dir``, or absolute) -> the sha256
-    of its contents. A referenced YAML file (an experiment's scenario) is read too, its own references relative
+    """Every string in ``data`` that names an existing file (relative to ``base_dir``, or absolute; a user's
+    tier ``module:Class`` names ``module.py`` beside the base) -> the sha256 of its contents. A referenced YAML file (an experiment's scenario) is read too, its own references relative
     to its folder and named after it (``../paper_rover.yaml > data/bumps.npy``), so what it names counts too."""
     found: dict[str, str] = {}
     _collect_files(data, Path(base_dir), "", found)
@@ -330,6 +330,9 @@ def _collect_files(data, base_dir: Path, prefix: str, found: dict) -> None:
         return
     path = Path(data) if Path(data).is_absolute() else base_dir / data
     name = prefix + data
+    module = data.partition(":")[0]
+    if ":" in data and not path.is_file() and module.isidentifier():  # a user's tier, ``my_tier:MyTier``
+        path, name = base_dir / f"{module}.py", f"{prefix}{module}.py"
     if name in found or not path.is_file():
         return
     found[name] = hashlib.sha256(path.read_bytes()).hexdigest()

@@ -40,7 +40,7 @@ import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from cosim.errors import ConfigError, CosimError, TimeLimitExceeded
+from cosim.errors import ConfigError, CosimError, Interrupted, TimeLimitExceeded
 from cosim.interrupt import PENDING, time_limit
 from .run_folder import move_earlier_results
 from .sweep import SweepSpec, case_id, expand_cases, resolved_case_data
@@ -58,6 +58,8 @@ WAIT_POLL_S = 0.5  # how often the client looks for a signal while it waits for 
 HARD_STOP_GRACE_S = 30.0
 HARD_STOP_GRACE_FRACTION = 0.1
 TIMEOUT_EVENT = "cosim-sweep-timeout"
+CONNECT_TIMEOUT_S = 10.0  # --scheduler: how long to try to reach it
+RUNNING: dict[str, int] = {}  # on a worker: case id -> the thread running it
 
 
 @dataclass(frozen=True)
@@ -113,7 +115,9 @@ def base_kind(data) -> str:
 def run_case(task: CaseTask) -> dict:
     """One case in a scratch folder: {"record": case.json's content, "files": {relative path: bytes}}."""
     wall0, cpu0 = time.perf_counter(), time.process_time()
-    with tempfile.TemporaryDirectory(prefix=f"cosim-sweep-{task.case_id}-") as scratch, hard_stop(task):
+    # in the worker's own folder, which Dask removes with the worker, also if it dies mid-case
+    with tempfile.TemporaryDirectory(prefix=f"cosim-sweep-{task.case_id}-", dir=_worker_directory()) as scratch, \
+            hard_stop(task), _running(task):
         run_dir = Path(scratch)
         status, error, figures, warnings = _run_kind(task, run_dir)
         record = {"case_id": task.case_id, "kind": task.kind, "status": status, "error": error,
@@ -122,6 +126,29 @@ def run_case(task: CaseTask) -> dict:
         files = {p.relative_to(run_dir).as_posix(): p.read_bytes() for p in sorted(run_dir.rglob("*"))
                  if p.is_file() and p.name != ".cosim.lock"}
     return {"record": record, "files": files}
+
+
+@contextlib.contextmanager
+def _running(task: CaseTask):
+    """The case noted as running in this thread, so that stop_cases can stop it."""
+    RUNNING[task.case_id] = threading.get_ident()
+    try:
+        yield
+    finally:
+        RUNNING.pop(task.case_id, None)
+        PENDING.thread_stops.pop(threading.get_ident(), None)
+
+
+def stop_cases(case_ids) -> list[str]:
+    """On a worker (``client.run``): the cases named that run here stop at their next step. Dask cannot stop a
+    running task; without this a cancelled case would run on to its end and hold the worker."""
+    stopped = []
+    for cid in case_ids:
+        thread = RUNNING.get(cid)
+        if thread is not None:
+            PENDING.stop_thread(thread, lambda t_s: Interrupted("the sweep's stop (case cancelled)", 130, t_s))
+            stopped.append(cid)
+    return stopped
 
 
 def hard_stop_after_s(limit_s: float) -> float:
@@ -154,6 +181,15 @@ def _end_worker(task: CaseTask) -> None:
         get_worker().log_event(TIMEOUT_EVENT, {"case_id": task.case_id, "time_limit_s": task.time_limit_s})
         time.sleep(1.0)  # the event goes out on the worker's batched stream
     os._exit(70)
+
+
+def _worker_directory() -> str | None:
+    try:
+        from distributed import get_worker
+
+        return get_worker().local_directory
+    except (ImportError, ValueError, AttributeError):
+        return None  # not on a worker: the system's temporary folder
 
 
 def _worker_threads() -> int | None:
@@ -327,7 +363,7 @@ def _write_atomically(path: Path, text: str) -> None:
 
 
 @contextlib.contextmanager
-def dask_client(scheduler: str | None = None, workers: int | None = None, timeout_s: float = 30.0):
+def dask_client(scheduler: str | None = None, workers: int | None = None, timeout_s: float = CONNECT_TIMEOUT_S):
     """A Dask client: on a new LocalCluster (loopback, ``workers`` single-threaded processes, default one per
     core), or on the running scheduler at ``scheduler`` (waiting for ``workers`` workers, if given)."""
     import dask
@@ -407,26 +443,41 @@ def run_sweep(spec: SweepSpec, base_data, out: Path, client, progress: bool = Tr
                 task = pending.pop(future)
                 record = _collect(future, task, out, overrides[task.case_id])
                 future.release()  # a result kept in a worker's memory would be recomputed if that worker died
+                if record is None:
+                    continue
                 records[task.case_id] = record
                 run.ran += 1
                 if on_record is not None:
                     on_record(record)
+        if PENDING.signal_name is not None:  # noted while the last results came in (its workers went with it)
+            run.interrupted = PENDING.signal_name
     finally:
-        for future in pending:
-            future.cancel()
+        _cancel(client, pending)
         if bar is not None:
             bar.join(timeout=2.0)
         run.wall_time_s = time.perf_counter() - wall0
     return run
 
 
-def _collect(future, task: CaseTask, out: Path, overrides) -> dict:
+def _cancel(client, pending: dict) -> None:
+    """Cancel the cases not done, and stop those already running on a worker (Dask's cancel does not)."""
+    if not pending:
+        return
+    for future in pending:
+        future.cancel()
+    with contextlib.suppress(Exception):  # workers already gone (a local cluster after Ctrl-C): nothing runs
+        client.run(stop_cases, [task.case_id for task in pending.values()], wait=True)
+
+
+def _collect(future, task: CaseTask, out: Path, overrides) -> dict | None:
     from distributed.client import FutureCancelledError
     from distributed.scheduler import KilledWorker
 
     try:
         result = future.result()
     except KilledWorker:
+        if PENDING.signal_name is not None:
+            return None  # its worker went with the signal (Ctrl-C reaches the whole process group): not a crash
         if _ended_at_time_limit(future.client, task):
             record = {**lost_record(task, f"a step did not return within {hard_stop_after_s(task.time_limit_s):g} s "
                                           f"(the time limit of {task.time_limit_s:g} s and a grace): its worker was "
@@ -466,8 +517,8 @@ def _progress_bar(keys) -> threading.Thread:
 
 
 def quiet_dask_logs() -> None:
-    """Dask's own warnings (a worker restarted, a task recomputed) go to the log, not between the progress bar's
-    updates: the sweep reports lost cases itself."""
+    """Dask's own warnings and errors (a worker restarted, a task recomputed or marked failed) stay out of the
+    terminal, between the progress bar's updates: the sweep reports lost cases and a lost scheduler itself."""
     import distributed  # noqa: F401 - its import sets its loggers' levels from its config: after it, ours
 
-    logging.getLogger("distributed").setLevel(logging.ERROR)
+    logging.getLogger("distributed").setLevel(logging.CRITICAL)

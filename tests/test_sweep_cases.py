@@ -368,3 +368,14 @@ def test_case_plots_default_off_and_must_be_a_boolean():
     assert parse_sweep(sweep(grid={"terrain.ramp_angle_deg": [0]}, case_plots=True)).case_plots is True
     with pytest.raises(ConfigError, match="case_plots: expected true or false"):
         parse_sweep(sweep(grid={"terrain.ramp_angle_deg": [0]}, case_plots="yes"))
+
+
+def test_a_users_tier_module_beside_the_base_counts(tmp_path):
+    from cosim_app.sweep import referenced_files
+
+    (tmp_path / "my_tier.py").write_text("class MyTier: pass\n")
+    data = {"rover": {"wheel_defaults": {"contact": {"type": "my_tier:MyTier"}}}, "other": "bekker"}
+    assert list(referenced_files(data, tmp_path)) == ["my_tier.py"]
+    before = case_id(data, tmp_path)
+    (tmp_path / "my_tier.py").write_text("class MyTier: stiffer = True\n")
+    assert case_id(data, tmp_path) != before

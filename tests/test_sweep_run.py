@@ -146,7 +146,9 @@ def scheduler(folder):
     dask_dir = folder / "dask"
     dask_dir.mkdir()
     scheduler_file = dask_dir / "scheduler.json"
-    env = scratch_env(dask_dir)
+    # the scheduler configured as the README says: a lost case retried once, no task queued on a busy worker
+    env = {**scratch_env(dask_dir), "DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES": "1",
+           "DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION": "1.0"}
     loopback_http = ["--no-dashboard", "--dashboard-address", "127.0.0.1:0"]
     started = []
     try:
@@ -218,7 +220,8 @@ def test_the_same_sweep_on_a_scheduler_and_worker_started_apart_gives_the_same_r
     done, out = scheduler_run
     print(f"sweep on the separate scheduler (1 worker): {done.wall_time_s:.1f} s")
     assert done.returncode == 0, done.stderr
-    assert "4 ok" in done.stdout and "on 1 workers" in done.stdout
+    assert "4 ok" in done.stdout and "on 1 worker)" in done.stdout
+    assert "warning" not in done.stderr  # the scheduler retries once, as configured
     assert json.loads((out / "sweep.json").read_text())["cluster"]["scheduler"] == scheduler
     local, apart = records(local_run[1]), records(out)
     assert set(apart) == set(local)
@@ -422,7 +425,8 @@ def wait_for_long_case(proc: subprocess.Popen, out: Path, scratch: Path, long_id
     deadline = time.time() + timeout_s
     while time.time() < deadline:
         assert proc.poll() is None, proc.communicate()
-        stepping = [p for p in scratch.glob(f"cosim-sweep-{long_id}-*/timeseries.csv") if p.stat().st_size > 0]
+        # the case's scratch folder is in its worker's folder (dask-scratch-space/worker-*/), under TMPDIR
+        stepping = [p for p in scratch.rglob(f"cosim-sweep-{long_id}-*/timeseries.csv") if p.stat().st_size > 0]
         if stepping and records(out):
             return
         time.sleep(0.05)

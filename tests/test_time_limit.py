@@ -34,7 +34,7 @@ def test_a_run_past_its_limit_stops_with_its_results_kept(tmp_path):
     assert 0.0 < summary["simulated_time_s"] < 120.0
     rows = (out / "timeseries.csv").read_text().splitlines()
     assert len(rows) > 2  # the CSV up to the stop
-    assert not PENDING.limits_reached  # the limit is gone with its block
+    assert not PENDING.thread_stops  # the limit is gone with its block
 
 
 def test_a_run_within_its_limit_is_not_touched(tmp_path):
@@ -59,12 +59,12 @@ def test_another_threads_limit_does_not_stop_this_run(tmp_path):
     finally:
         other.join()
     assert reached.is_set() and summary["status"] == "ok" and summary["steps"] == 1000
-    assert not PENDING.limits_reached
+    assert not PENDING.thread_stops
 
 
 def test_no_limit():
     with time_limit(None):
-        assert not PENDING.limits_reached
+        assert not PENDING.thread_stops
 
 
 # -- a sweep case whose step never returns: its worker ends itself (cosim_app.sweep_run.hard_stop) ----------------
@@ -89,3 +89,26 @@ def test_a_blocked_case_ends_its_worker_after_the_limit_and_grace(monkeypatch):
     with sweep_run.hard_stop(task, end=lambda t: ended.set()):
         time.sleep(0.5)
     assert not ended.is_set()
+
+
+def test_a_cancelled_sweep_case_stops_at_its_next_step(tmp_path):
+    """Dask cannot stop a running task: sweep_run.stop_cases stops the case's run from another thread."""
+    import yaml
+
+    from cosim_app import sweep_run
+
+    base = tmp_path / "rover.yaml"
+    base.write_text(yaml.safe_dump(long_flat_rover(end_time_s=120.0)))
+    task = sweep_run.CaseTask("c1", "scenario", yaml.safe_load(base.read_text()), str(base))
+    results = []
+    case = threading.Thread(target=lambda: results.append(sweep_run.run_case(task)))
+    case.start()
+    deadline = time.perf_counter() + 60.0
+    while "c1" not in sweep_run.RUNNING and time.perf_counter() < deadline:
+        time.sleep(0.05)
+    time.sleep(3.0)  # into the stepping
+    assert sweep_run.stop_cases(["c1", "not-running"]) == ["c1"]
+    case.join(60.0)
+    record = results[0]["record"]
+    assert record["status"] == "failed" and "the sweep's stop (case cancelled) at t=" in record["error"]
+    assert not sweep_run.RUNNING and not PENDING.thread_stops
