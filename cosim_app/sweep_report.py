@@ -260,10 +260,13 @@ def plot_traversability(spec, points, path: Path) -> None:
 def _traversability_maps(plt, axes, quantities, points):
     x_axis, y_axis = axes[0], axes[1]
     rows = axes[2].values(points) if len(axes) > 2 else [None]
-    fig, panels = plt.subplots(len(rows), len(quantities), squeeze=False,
-                               figsize=(4.2 * len(quantities), 3.4 * len(rows) + 0.8), constrained_layout=True)
-    cells = _cells(points, axes)
     xs, ys = x_axis.values(points), y_axis.values(points)
+    # cells wide enough for their numbers; long y names only on the first column
+    width = max(3.2, 0.7 * len(xs) + 1.6)
+    height = max(2.6, 0.5 * len(ys) + 1.4)
+    fig, panels = plt.subplots(len(rows), len(quantities), squeeze=False,
+                               figsize=(width * len(quantities) + 1.5, height * len(rows) + 0.8), constrained_layout=True)
+    cells = _cells(points, axes)
     grids = {row_value: [[cells.get((x, y) if row_value is None else (x, y, row_value)) for x in xs] for y in ys]
              for row_value in rows}
     for q, (key, title, cmap) in enumerate(quantities):
@@ -308,10 +311,20 @@ def _annotate_cell(plt, ax, i, j, cell, key, value) -> None:
 
 def _label_map(ax, x_axis, y_axis, xs, ys) -> None:
     ax.set_xticks(range(len(xs)), [_tick(v) for v in xs], rotation=30 if not all(map(_is_number, xs)) else 0)
-    ax.set_yticks(range(len(ys)), [_tick(v) for v in ys])
+    first = ax.get_subplotspec().is_first_col()
+    ax.set_yticks(range(len(ys)), [_wrapped(_tick(v)) for v in ys] if first else [])
     ax.set_xlabel(x_axis.label)
-    if ax.get_subplotspec().is_first_col():
+    if first:
         ax.set_ylabel(y_axis.label)
+
+
+def _wrapped(label: str, width: int = 14) -> str:
+    """A long name (a soil preset) on two lines, broken at the underscore nearest its middle."""
+    if len(label) <= width or "_" not in label:
+        return label
+    breaks = [i for i, c in enumerate(label) if c == "_"]
+    at = min(breaks, key=lambda i: abs(i - len(label) / 2))
+    return f"{label[:at]}\n{label[at + 1:]}"
 
 
 def _traversability_lines(plt, axis, quantities, points):
