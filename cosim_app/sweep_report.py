@@ -426,7 +426,8 @@ def plot_paper_deviations(spec, points, path: Path) -> None:
                                figsize=(5 * len(phases) + 3, 4.2 * len(setups) + 1), constrained_layout=True)
     for r, setup in enumerate(setups):
         for c, phase in enumerate(phases):
-            _deviation_panel(panels[r][c], entries[(setup, phase)], colours, f"{setup}: {phase}")
+            hollow = {p.index for p in ok if phase == "slope" and _off_the_slope(p, setup)}
+            _deviation_panel(panels[r][c], entries[(setup, phase)], colours, f"{setup}: {phase}", hollow)
         cost = [("cpu/sim", p, p.figures.get(f"{setup}.cpu_per_sim.normalised")) for p in ok]
         _deviation_panel(panels[r][-1], cost, colours, f"{setup}:\ncpu/sim")
     for p in ok:
@@ -434,7 +435,8 @@ def plot_paper_deviations(spec, points, path: Path) -> None:
     fig.legend(loc="outside lower center", ncol=min(len(ok), 4), fontsize=8)
     reference = next((p.figures.get("reference_setup") for p in ok if p.figures.get("reference_setup")), "reference")
     fig.suptitle(f"normalised deviations from {reference} (value / {reference}; the paper normalises by SCM), "
-                 f"per case; no dot: reference near zero")
+                 f"per case\nno dot: reference near zero (or its window not reached); hollow: the setup or {reference} not fully on the slope "
+                 f"in the slope window")
     _save(plt, fig, path)
 
 
@@ -450,8 +452,16 @@ def _normalised_entries(points) -> dict:
     return entries
 
 
-def _deviation_panel(ax, entries, colours, title) -> None:
-    """A dot per case and category (rows), the x axis clipped to NORMALISED_LIMITS, values beyond it labelled."""
+def _off_the_slope(point, setup: str) -> bool:
+    """The experiment's climb verdict says the setup or the reference was not on the slope in its window: the
+    slope values compare something else (a rover still on the flat)."""
+    reference = point.figures.get("reference_setup")
+    return any(point.figures.get(f"{s}.climb") == "not fully on the slope" for s in (setup, reference))
+
+
+def _deviation_panel(ax, entries, colours, title, hollow=frozenset()) -> None:
+    """A dot per case and category (rows), the x axis clipped to NORMALISED_LIMITS, values beyond it labelled;
+    the cases in ``hollow`` as open dots."""
     categories = list(dict.fromkeys(category for category, _, _ in entries))
     low, high = NORMALISED_LIMITS
     for category, point, value in entries:
@@ -460,7 +470,8 @@ def _deviation_panel(ax, entries, colours, title) -> None:
         y = categories.index(category)
         shown = min(max(value, low), high)
         marker = "o" if shown == value else (">" if value > high else "<")
-        ax.plot(shown, y, marker, color=colours[point.index], alpha=0.8)
+        face = "none" if point.index in hollow else colours[point.index]
+        ax.plot(shown, y, marker, color=colours[point.index], markerfacecolor=face, alpha=0.8)
         if shown != value:
             ax.annotate(f"{value:.3g}", (shown, y), xytext=(-4 if value > high else 4, 5), textcoords="offset points",
                         fontsize=7, ha="right" if value > high else "left")

@@ -447,3 +447,15 @@ def test_rig_figures_are_rig_csvs_rows_with_their_runs_cost(tmp_path):
         assert row["drawbar_load_set_N"] is None  # an empty cell in slip mode
         summary = json.loads(result["files"][f"{line['run_dir']}/summary.json"])
         assert row["cpu_per_sim"] == summary["cpu_per_sim"]
+
+
+def test_a_setup_off_the_slope_is_told_apart_in_the_deviation_plot():
+    from cosim_app.sweep_report import _off_the_slope
+
+    class P:
+        def __init__(self, **figures):
+            self.figures = {"reference_setup": "SCM-SCM", **figures}
+
+    assert _off_the_slope(P(**{"SCM-SCM.climb": "not fully on the slope", "B.climb": "climbs"}), "B")
+    assert _off_the_slope(P(**{"SCM-SCM.climb": "climbs", "B.climb": "not fully on the slope"}), "B")
+    assert not _off_the_slope(P(**{"SCM-SCM.climb": "climbs", "B.climb": "stalls"}), "B")

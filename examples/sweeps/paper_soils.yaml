@@ -14,9 +14,9 @@
 # three setups is the rover runs'.
 #
 # Run: cosim sweep examples/sweeps/paper_soils.yaml --out results/sweeps/paper_soils --workers 2
-# Cost: 3 cases, each a whole experiment of 170-220 s cpu time: 749 s with --workers 2 (12.8 min for the
-# whole command; the third case runs alone) on 2 shared cores (Intel Xeon @ 2.0 GHz, other jobs running:
-# a case took 250-550 s of wall time).
+# Cost: 3 cases, each a whole experiment (three 34 s rover runs, one of them SCM-SCM): 135 s of sweep,
+# 144 s for the whole command, with the default 2 workers on 2 shared cores (Intel Xeon @ 2.0 GHz, load
+# ~1.5; the third case runs alone).
 base: ../experiment/paper_experiment.yaml
 set:
   traction: false

@@ -7,8 +7,8 @@
 # examples/sweeps/bases/traversability_rover.yaml).
 #
 # Run: cosim sweep examples/sweeps/soil_monte_carlo.yaml --out results/sweeps/soil_monte_carlo --workers 2
-# Cost: 20 cases of about 0.17 cpu/sim (both wheels Bekker): 117 s with --workers 2 (2.4 min for the
-# whole command) on 2 shared cores (Intel Xeon @ 2.0 GHz, other jobs running).
+# Cost: 20 cases of about 0.15 cpu/sim (both wheels Bekker): 25 s of sweep, 36 s for the whole command,
+# with the default 2 workers on 2 shared cores (Intel Xeon @ 2.0 GHz, load ~1.5).
 base: bases/traversability_rover.yaml
 monte_carlo:
   samples: 20

@@ -18,9 +18,10 @@
 # single-point tier's contact plane by tens of degrees either way; that rover stalls at lower slopes.
 #
 # Run: cosim sweep examples/sweeps/traversability.yaml --out results/sweeps/traversability --workers 2
-# Cost: 36 cases (6 x 3 x 2): 325 s with --workers 2 (5.8 min for the whole command, cluster start
-# included) on 2 shared cores (Intel Xeon @ 2.0 GHz, other jobs running); cpu/sim of the stepping about
-# 0.17 with the Bekker front wheel and 0.55 with the SCM one, a case 8-30 s of wall time.
+# Cost: 36 cases (6 x 3 x 2), no per-case PNGs (case_plots: false): 88 s of sweep, 99 s for the whole
+# command (cluster start included), with the default 2 workers on 2 shared cores (Intel Xeon @ 2.0 GHz,
+# load ~1.5 before it); cpu/sim of the stepping about 0.15 with the Bekker front wheel and 0.45 with the
+# SCM one; a case 2-4 s (Bekker) or 5-8 s (SCM) of wall time.
 base: bases/traversability_rover.yaml
 grid:
   terrain.soil.preset: [paper_table1, lunar_nominal_bekker, ishigami2007_regolith_simulant]
