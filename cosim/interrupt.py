@@ -97,11 +97,20 @@ def time_limit(seconds: float | None):
         yield
         return
     thread = threading.get_ident()
-    timer = threading.Timer(seconds, PENDING.stop_thread, (thread, lambda t_s: TimeLimitExceeded(seconds, t_s)))
+    try:
+        with call_after(seconds, PENDING.stop_thread, thread, lambda t_s: TimeLimitExceeded(seconds, t_s)):
+            yield
+    finally:
+        PENDING.thread_stops.pop(thread, None)
+
+
+@contextlib.contextmanager
+def call_after(seconds: float, function, *args):
+    """``function(*args)`` on a daemon timer thread after ``seconds`` of wall time, unless the block ends first."""
+    timer = threading.Timer(seconds, function, args)
     timer.daemon = True
     timer.start()
     try:
         yield
     finally:
         timer.cancel()
-        PENDING.thread_stops.pop(thread, None)

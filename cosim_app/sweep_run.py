@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from cosim.errors import ConfigError, CosimError, Interrupted, TimeLimitExceeded
-from cosim.interrupt import PENDING, time_limit
+from cosim.interrupt import PENDING, call_after, time_limit
 from .run_folder import move_earlier_results
 from .sweep import SweepSpec, case_id, expand_cases, resolved_case_data
 
@@ -165,13 +165,8 @@ def hard_stop(task: CaseTask, end=None):
     if task.time_limit_s is None or _worker_threads() != 1:
         yield
         return
-    timer = threading.Timer(hard_stop_after_s(task.time_limit_s), end or _end_worker, (task,))
-    timer.daemon = True
-    timer.start()
-    try:
+    with call_after(hard_stop_after_s(task.time_limit_s), end or _end_worker, task):
         yield
-    finally:
-        timer.cancel()
 
 
 def _end_worker(task: CaseTask) -> None:
