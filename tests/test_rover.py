@@ -144,6 +144,7 @@ def test_every_example_validates():
     from cosim_app.scenario import build_terrain
     from cosim_app.config import load_yaml
     from cosim_app.serve import is_serve_data, load_serve
+    from cosim_app.sweep import is_sweep_data, load_sweep
 
     files = sorted(EXAMPLES.rglob("*.yaml"))
     assert len(files) >= 4
@@ -157,6 +158,8 @@ def test_every_example_validates():
             check_rig_on_terrain(rig, build_terrain(rig.terrain))
         elif is_serve_data(load_yaml(path)):  # a slave served over DCP (cosim serve)
             load_serve(path)
+        elif is_sweep_data(load_yaml(path)):  # a sweep file (its cases: tests/test_sweep_examples.py)
+            load_sweep(path)
         else:
             load_scenario(path)
 
