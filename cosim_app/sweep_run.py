@@ -481,7 +481,10 @@ def _collect(future, task: CaseTask, out: Path, overrides) -> dict | None:
             record = lost_record(task, "the worker running it died twice (a crash, or killed); Dask retried it once")
         return _record_only(out, task, record, overrides)
     except FutureCancelledError as exc:
-        raise CosimError(f"case {task.case_id}: cancelled by the cluster ({exc}); the scheduler may have gone")
+        raise CosimError(f"case {task.case_id}: cancelled by the cluster ({exc}); the scheduler may have gone") from None
+    except Exception as exc:  # noqa: BLE001 - run_case records the case's own errors: this is the cluster's
+        raise CosimError(f"case {task.case_id}: the Dask cluster could not run it: {type(exc).__name__}: {exc}; "
+                         f"finished cases are kept, a re-run resumes") from None
     return write_case(out, task, result, overrides)
 
 
