@@ -309,7 +309,7 @@ def _validate_serve(path, data) -> int:
 def _sweep(args) -> int:
     from .sweep import load_sweep
     from .sweep_report import write_sweep_results
-    from .sweep_run import cluster_facts, dask_client, plan_cases, quiet_dask_logs, run_sweep
+    from .sweep_run import cluster_facts, dask_client, finished_records, plan_cases, quiet_dask_logs, run_sweep
 
     out = Path(args.out or f"results/sweeps/{Path(args.sweep).stem}")
     try:
@@ -322,16 +322,20 @@ def _sweep(args) -> int:
               + (f", time limit {spec.time_limit_s:g} s each" if spec.time_limit_s else ""))
         with _claimed_out_dir(out, "--out", SWEEP_OUTPUTS):
             quiet_dask_logs()
-            with dask_client(args.scheduler, args.workers) as client:
-                _warn_about_retries(cluster_facts(client))
+            every_case_done = len(finished_records(out, tasks, args.rerun_failed)) == len(tasks)
+            with contextlib.nullcontext() if every_case_done else dask_client(args.scheduler, args.workers) as client:
+                if client is not None:
+                    _warn_about_retries(cluster_facts(client))
                 run = run_sweep(spec, base_data, out, client, progress=not args.quiet,
                                 rerun_failed=args.rerun_failed, on_record=_print_case_problem)
             written = write_sweep_results(run, spec, out)
     except CosimError as exc:
         return _report(args.sweep, exc, out)
     counts = {s: sum(r["status"] == s for r in run.records.values()) for s in ("ok", "failed", "bad_input", "timeout", "lost")}
-    print(f"{len(run.records)} of {len(tasks)} distinct cases have results ({run.skipped} from an earlier run, {run.ran} "
-          f"run now in {run.wall_time_s:.1f} s on {run.cluster['workers']} worker{'s' * (run.cluster['workers'] != 1)}): "
+    workers = run.cluster.get("workers", 0)
+    ran = (f"{run.ran} run now in {run.wall_time_s:.1f} s on {workers} worker{'s' * (workers != 1)}" if run.cluster
+           else "none to run")
+    print(f"{len(run.records)} of {len(tasks)} distinct cases have results ({run.skipped} from an earlier run, {ran}): "
           + ", ".join(f"{n} {s}" for s, n in counts.items() if n))
     print(f"results in {out}/ ({', '.join(written)}; cases/<case_id>/)")
     if run.interrupted:

@@ -400,9 +400,20 @@ def _allowed_failures(dask_scheduler=None):
     return getattr(dask_scheduler, "allowed_failures", None)
 
 
+def finished_records(out: Path, tasks: dict, rerun_failed: bool = False) -> dict[str, dict]:
+    """The records of the cases a re-run skips (the module doc's resume rule), by case id."""
+    records = {}
+    for cid in tasks:
+        record = read_record(out / CASES_DIR / cid)
+        if record is not None and record["status"] in FINISHED and not (rerun_failed and record["status"] != "ok"):
+            records[cid] = record
+    return records
+
+
 def run_sweep(spec: SweepSpec, base_data, out: Path, client, progress: bool = True,
               rerun_failed: bool = False, on_record=None) -> SweepRun:
-    """Every case not finished in ``out`` as a task on ``client``; each result written as it arrives.
+    """Every case not finished in ``out`` as a task on ``client`` (None will do when every case is); each result
+    written as it arrives.
 
     ``on_record(record)`` is called for each new record (the CLI prints failures). SIGINT/SIGTERM (noted by
     cosim.interrupt) stop the sweep: running cases are cancelled, finished ones stay on disk.
@@ -411,16 +422,9 @@ def run_sweep(spec: SweepSpec, base_data, out: Path, client, progress: bool = Tr
 
     kind, cases, tasks = plan_cases(spec, base_data)
     overrides = {c.case_id: c.overrides for c in reversed(cases)}  # the first case's, where several share an id
-    records: dict[str, dict] = {}
-    todo = []
-    for cid, task in tasks.items():
-        record = read_record(out / CASES_DIR / cid)
-        finished = record is not None and record["status"] in FINISHED
-        if finished and not (rerun_failed and record["status"] != "ok"):
-            records[cid] = record
-        else:
-            todo.append(task)
-    run = SweepRun(cases, records, skipped=len(records), cluster=cluster_facts(client))
+    records = finished_records(out, tasks, rerun_failed)
+    todo = [task for cid, task in tasks.items() if cid not in records]
+    run = SweepRun(cases, records, skipped=len(records), cluster=cluster_facts(client) if todo else {})
     wall0 = time.perf_counter()
     pending = {client.submit(run_case, task, key=f"cosim-case-{task.case_id}", pure=False,
                              priority=-k): task for k, task in enumerate(todo)}

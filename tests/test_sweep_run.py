@@ -266,6 +266,19 @@ def test_a_rerun_skips_finished_cases_and_runs_the_missing_ones(folder, local_ru
         == {0.75}
 
 
+def test_a_rerun_with_every_case_finished_starts_no_cluster(folder, local_run):
+    """Nothing to run: the table and plots are redrawn from the records, with no cluster (an unreachable scheduler
+    address is not even tried)."""
+    out = folder / "all_done"
+    shutil.copytree(local_run[1], out)
+    before = records(out)
+    done = run_sweep_cli(folder / "grid.yaml", out, "--scheduler", "tcp://127.0.0.1:9")
+    assert done.returncode == 0, done.stderr
+    assert f"{len(before)} of {len(before)} distinct cases have results ({len(before)} from an earlier run, none to run)" \
+        in done.stdout
+    assert records(out) == before and len(table(out)) == len(before)
+
+
 # -- 5. the same as cosim run, case by case ---------------------------------------------------------------------
 def test_each_case_equals_cosim_run_of_the_command_its_record_names(folder, local_run, capsys):
     """The command a case.json records, run by hand (``cosim``'s entry point, cosim_app.cli.main, in this
