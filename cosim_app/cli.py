@@ -309,7 +309,7 @@ def _validate_serve(path, data) -> int:
 def _sweep(args) -> int:
     from .sweep import load_sweep
     from .sweep_report import write_sweep_results
-    from .sweep_run import cluster_facts, dask_client, finished_records, plan_cases, quiet_dask_logs, run_sweep
+    from .sweep_run import STATUSES, cluster_facts, dask_client, finished_records, plan_cases, quiet_dask_logs, run_sweep
 
     out = Path(args.out or f"results/sweeps/{Path(args.sweep).stem}")
     try:
@@ -317,7 +317,8 @@ def _sweep(args) -> int:
             raise ConfigError("--workers", f"must be at least 1, got {args.workers}")
         spec = load_sweep(args.sweep)
         base_data = load_yaml(spec.base)
-        kind, cases, tasks = plan_cases(spec, base_data)  # key paths that cannot be followed fail here, before a cluster
+        plan = plan_cases(spec, base_data)  # key paths that cannot be followed fail here, before a cluster
+        kind, cases, tasks = plan
         print(f"sweep {args.sweep}: {len(cases)} cases ({len(tasks)} distinct) of the {kind} {spec.base}"
               + (f", time limit {spec.time_limit_s:g} s each" if spec.time_limit_s else ""))
         with _claimed_out_dir(out, "--out", SWEEP_OUTPUTS):
@@ -327,11 +328,11 @@ def _sweep(args) -> int:
                 if client is not None:
                     _warn_about_retries(cluster_facts(client))
                 run = run_sweep(spec, base_data, out, client, progress=not args.quiet,
-                                rerun_failed=args.rerun_failed, on_record=_print_case_problem)
+                                rerun_failed=args.rerun_failed, on_record=_print_case_problem, plan=plan)
             written = write_sweep_results(run, spec, out)
     except CosimError as exc:
         return _report(args.sweep, exc, out)
-    counts = {s: sum(r["status"] == s for r in run.records.values()) for s in ("ok", "failed", "bad_input", "timeout", "lost")}
+    counts = {s: sum(r["status"] == s for r in run.records.values()) for s in STATUSES}
     workers = run.cluster.get("workers", 0)
     ran = (f"{run.ran} run now in {run.wall_time_s:.1f} s on {workers} worker{'s' * (workers != 1)}" if run.cluster
            else "none to run")

@@ -411,16 +411,17 @@ def finished_records(out: Path, tasks: dict, rerun_failed: bool = False) -> dict
 
 
 def run_sweep(spec: SweepSpec, base_data, out: Path, client, progress: bool = True,
-              rerun_failed: bool = False, on_record=None) -> SweepRun:
+              rerun_failed: bool = False, on_record=None, plan=None) -> SweepRun:
     """Every case not finished in ``out`` as a task on ``client`` (None will do when every case is); each result
     written as it arrives.
 
-    ``on_record(record)`` is called for each new record (the CLI prints failures). SIGINT/SIGTERM (noted by
-    cosim.interrupt) stop the sweep: running cases are cancelled, finished ones stay on disk.
+    ``on_record(record)`` is called for each new record (the CLI prints failures). ``plan``: plan_cases' result,
+    if the caller has it. SIGINT/SIGTERM (noted by cosim.interrupt) stop the sweep: running cases are cancelled,
+    finished ones stay on disk.
     """
     from distributed import wait
 
-    kind, cases, tasks = plan_cases(spec, base_data)
+    kind, cases, tasks = plan or plan_cases(spec, base_data)
     overrides = {c.case_id: c.overrides for c in reversed(cases)}  # the first case's, where several share an id
     records = finished_records(out, tasks, rerun_failed)
     todo = [task for cid, task in tasks.items() if cid not in records]
@@ -430,10 +431,7 @@ def run_sweep(spec: SweepSpec, base_data, out: Path, client, progress: bool = Tr
                              priority=-k): task for k, task in enumerate(todo)}
     bar = _progress_bar([f.key for f in pending]) if progress and pending else None
     try:
-        while pending:
-            if PENDING.signal_name is not None:
-                run.interrupted = PENDING.signal_name
-                break
+        while pending and PENDING.signal_name is None:
             try:
                 done, _ = wait(list(pending), timeout=WAIT_POLL_S, return_when="FIRST_COMPLETED")
             except TimeoutError:
@@ -448,7 +446,7 @@ def run_sweep(spec: SweepSpec, base_data, out: Path, client, progress: bool = Tr
                 run.ran += 1
                 if on_record is not None:
                     on_record(record)
-        if PENDING.signal_name is not None:  # noted while the last results came in (its workers went with it)
+        if PENDING.signal_name is not None:  # also when noted while the last results came in (workers went with it)
             run.interrupted = PENDING.signal_name
     finally:
         _cancel(client, pending)
@@ -483,7 +481,7 @@ def _collect(future, task: CaseTask, out: Path, overrides) -> dict | None:
                                           f"ended, twice"), "status": "timeout"}
         else:
             record = lost_record(task, "the worker running it died twice (a crash, or killed); Dask retried it once")
-        return _record_only(out, task, record, overrides)
+        return write_case(out, task, {"record": record, "files": {}}, overrides)
     except FutureCancelledError as exc:
         raise CosimError(f"case {task.case_id}: cancelled by the cluster ({exc}); the scheduler may have gone") from None
     except Exception as exc:  # noqa: BLE001 - run_case records the case's own errors: this is the cluster's
@@ -498,10 +496,6 @@ def _ended_at_time_limit(client, task: CaseTask) -> bool:
     except Exception:  # noqa: BLE001 - without the events the case is reported as lost, which it also is
         return False
     return any(isinstance(msg, dict) and msg.get("case_id") == task.case_id for _, msg in events)
-
-
-def _record_only(out: Path, task: CaseTask, record: dict, overrides) -> dict:
-    return write_case(out, task, {"record": record, "files": {}}, overrides)
 
 
 def _progress_bar(keys) -> threading.Thread:
