@@ -36,8 +36,10 @@ import numpy as np
 
 from .contract import PLANE_SIZE, SlaveInfo, StepResult, Wrench
 from .errors import ConfigError, SimulationError
-from .mapping import (MappingConfig, diagnostics_gather, finish_outputs, input_plan, mapping_slave_info, read_mapping,
-                      variable_unit, wrench_plan, write_inputs)
+from ._jit import njit
+from .mapping import (PLACEHOLDERS, MappingConfig, array_element, array_shape, diagnostics_gather, finish_outputs,
+                      input_plan, mapping_slave_info, read_mapping, shape_text, variable_unit, wrench_plan,
+                      write_inputs)
 from .slave import ContactSlave
 
 LOG = logging.getLogger("cosim.fmu")
@@ -104,13 +106,29 @@ def read_fmu_config(section, base_dir: Path) -> FmuConfig:
     where = section.key_path("path")
     description = read_description(path, where)
     if description.coSimulation is None:
-        kinds = "Model Exchange" if description.modelExchange is not None else "no interface"
-        raise ConfigError(where, f"{path.name} offers {kinds} only; co-simulation is required (Model Exchange "
-                                 f"FMUs are not supported: export the contact model as a co-simulation FMU)")
+        raise ConfigError(where, f"{path.name} {_no_co_simulation(description)}")
     _check_binary(path, description, where)
-    mapping = read_mapping(section, description.modelVariables, path.name)
+    mapping = read_mapping(section, description.modelVariables, path.name, arrays=True, optional=True)
     section.done()
     return FmuConfig(**{f.name: getattr(mapping, f.name) for f in fields(mapping)}, path=str(path))
+
+
+def _no_co_simulation(description) -> str:
+    """Why an FMU without a co-simulation interface cannot be a contact slave, by what it offers instead."""
+    offered = [name for name, interface in (("Model Exchange", description.modelExchange),
+                                            ("Scheduled Execution", getattr(description, "scheduledExecution", None)))
+               if interface is not None]
+    if not offered:
+        return "offers no interface (neither co-simulation, Model Exchange nor Scheduled Execution)"
+    reasons = []
+    if "Model Exchange" in offered:
+        reasons.append("a Model Exchange FMU needs the master's solver, and a contact model's stiff dynamics "
+                       "belong in its own")
+    if "Scheduled Execution" in offered:
+        reasons.append("a Scheduled Execution FMU runs model partitions when a scheduler activates their clocks, "
+                       "and this orchestrator steps slaves, it schedules no partitions")
+    return (f"offers {' and '.join(offered)} only; a contact slave must be a co-simulation FMU ({'; '.join(reasons)}): "
+            f"export the contact model as FMI co-simulation")
 
 
 def _check_binary(path: Path, description, where):
@@ -206,31 +224,41 @@ class FmuSlave(ContactSlave):
         self._bind(description, soil)
 
     def _bind(self, description, soil):
-        refs = {v.name: v.valueReference for v in description.modelVariables}
+        by_name = {v.name: v for v in description.modelVariables}
         config = self.config
         self.outputs = {m.quantity: m for m in config.outputs}
         soil_value = {s: s.factor * float(getattr(soil, s.field)) for s in config.soil}
         soil_inputs = config.soil_inputs()  # set every step with the pose
         soil_parameters = config.soil_parameters()  # set before initialisation
-        input_refs = [refs[n] for n in config.input_names()]
-        self.parameter_refs = [refs[n] for n, _ in config.parameters] + [refs[s.variable] for s in soil_parameters]
+        self.parameter_refs = [by_name[n].valueReference for n, _ in config.parameters] + \
+            [by_name[s.variable].valueReference for s in soil_parameters]
         self.parameter_values = [v for _, v in config.parameters] + [soil_value[s] for s in soil_parameters]
         diagnostic_outputs = config.diagnostic_outputs()
         reals, bools = config.real_outputs(), config.boolean_outputs()
         self.output_names = reals + bools
-        self._bind_calls(input_refs, [refs[n] for n in reals], [refs[n] for n in bools])
-        inputs = self._inputs = np.ctypeslib.as_array(self._in_values)
+        sent, received = transfer_layout(config.input_names(), by_name), transfer_layout(reals, by_name)
+        self._bind_calls(sent, received, [by_name[n].valueReference for n in bools])
+        fmu_inputs = np.ctypeslib.as_array(self._in_values)
+        fmu_inputs[:] = sent.start  # the elements of input arrays mapped in part keep their start values
+        inputs = self._inputs = fmu_inputs if sent.identity else np.zeros(len(config.input_names()))
+        self._send = None if sent.identity else functools.partial(copy_pairs, fmu_inputs, sent.fmu, inputs,
+                                                                  sent.contract)
         self._plan, self._rotated_inputs = input_plan(config.inputs, inputs)
         self._no_plane = np.zeros(PLANE_SIZE)  # what write_inputs reads when no terrain input is mapped
         inputs[len(inputs) - len(soil_inputs):] = [soil_value[s] for s in soil_inputs]  # constant: written once
-        self._bind_outputs(diagnostic_outputs, reals, bools)
+        self._bind_outputs(diagnostic_outputs, reals, bools, received)
 
-    def _bind_outputs(self, diagnostic_outputs, reals, bools):
+    def _bind_outputs(self, diagnostic_outputs, reals, bools, received):
         """The StepResult every step returns and how the FMU's output buffer becomes it: the wrench, then the
         diagnostics in their declared order (a view of the buffer, the Booleans written after the reals, when
-        they come last; else gathered into an array of their own)."""
+        they come last; else gathered into an array of their own). The FMU's buffer is the contract's when
+        every output is a scalar in slot order; otherwise the outputs are copied into the contract's places
+        (a ``zero`` place stays 0)."""
         n_real = len(reals)
-        outputs = np.ctypeslib.as_array(self._out_values)
+        fmu_outputs = np.ctypeslib.as_array(self._out_values)
+        outputs = fmu_outputs if received.identity else np.zeros(n_real + len(bools))
+        self._receive = None if received.identity else functools.partial(copy_pairs, outputs, received.contract,
+                                                                         fmu_outputs, received.fmu)
         self._real_outputs = outputs[:n_real]
         self._wrench = np.zeros(6)
         self._rotated_outputs, self._wrench_plan = wrench_plan((self.outputs["force"], self.outputs["torque"]),
@@ -277,21 +305,23 @@ class FmuSlave(ContactSlave):
         self._set = self.fmu.setFloat64  # set-up only (parameters)
         self._call_names = ("fmi3SetFloat64", "fmi3DoStep", "fmi3GetFloat64", "fmi3GetBoolean")
 
-    def _bind_calls(self, input_refs, real_refs, boolean_refs):
+    def _bind_calls(self, sent, received, boolean_refs):
         """The per-step exchange: the FMU's C functions called directly on preallocated ctypes buffers.
         fmpy's setReal/getReal build new arrays on every call and its fmi2*/fmi3* wrappers add a Python
-        call each: together several times the FMU's own step."""
+        call each: together several times the FMU's own step. ``sent``/``received``: the transfer layouts of
+        the inputs and real outputs (an FMI 3.0 array is one value reference for all its elements)."""
         from ctypes import c_double, c_uint32
 
         from fmpy.fmi2 import fmi2Boolean
         from fmpy.fmi3 import fmi3Boolean
 
-        n_in, n_out, n_bool = len(input_refs), len(real_refs), len(boolean_refs)
+        n_bool = len(boolean_refs)
         # the FMU writes the reals at the start; Booleans are appended as 0/1 where they come last
-        self._in_values, self._out_values = (c_double * n_in)(), (c_double * (n_out + n_bool))()
+        self._in_values, self._out_values = (c_double * sent.size)(), (c_double * (received.size + n_bool))()
         self._bool_values = ((fmi2Boolean if self.fmi2 else fmi3Boolean) * n_bool)()
-        buffers = ((c_uint32 * n_in)(*input_refs), self._in_values, (c_uint32 * n_out)(*real_refs),
-                   self._out_values, (c_uint32 * n_bool)(*boolean_refs), self._bool_values)
+        buffers = ((c_uint32 * len(sent.refs))(*sent.refs), self._in_values, sent.size,
+                   (c_uint32 * len(received.refs))(*received.refs), self._out_values, received.size,
+                   (c_uint32 * n_bool)(*boolean_refs), self._bool_values)
         self._exchange = _fmi2_exchange(self.fmu, *buffers) if self.fmi2 else _fmi3_exchange(self.fmu, self.name,
                                                                                               *buffers)
 
@@ -365,7 +395,11 @@ class FmuSlave(ContactSlave):
                          state.angular_velocity_rad_per_s, self._no_plane if plane is None else plane.values)
             for vector, target in self._rotated_inputs:
                 getattr(state, vector).dot(state.rotation, target)  # rotation.T @ vector bit for bit, faster
+            if self._send is not None:
+                self._send()
             self._exchange(t_s, step.step_s)
+            if self._receive is not None:
+                self._receive()
         except SimulationError:
             self.initialised = False
             raise
@@ -392,6 +426,46 @@ class FmuSlave(ContactSlave):
         return exc.function if isinstance(exc, FMICallException) else self._call_names[0]
 
 
+@dataclass(frozen=True)
+class TransferLayout:
+    """How a contract buffer (one float per slot element, in slot order, placeholders included) pairs with the
+    FMU's buffer (one block per value reference: a scalar, or an array's elements in row-major order)."""
+
+    refs: tuple[int, ...]  # the value references, in the FMU buffer's order
+    size: int  # floats in the FMU buffer
+    contract: np.ndarray  # positions in the contract buffer, each paired with ...
+    fmu: np.ndarray  # ... this position in the FMU buffer
+    start: np.ndarray  # the FMU buffer's start values (from the modelDescription; 0 where none is given)
+    identity: bool  # the buffers are the same: every element mapped, in order, no placeholder
+
+
+def transfer_layout(names, by_name) -> TransferLayout:
+    """The layout of the variables (or array element references, see cosim.mapping) ``names``."""
+    refs, offsets, start, pairs = [], {}, [], []
+    for position, name in enumerate(names):
+        if name in PLACEHOLDERS and name not in by_name:
+            continue
+        variable, index = array_element(by_name, name)
+        if variable.valueReference not in offsets:
+            offsets[variable.valueReference] = len(start)
+            refs.append(variable.valueReference)
+            size = math.prod(array_shape(variable)) if index is not None else 1
+            values = [float(v) for v in str(variable.start).split()] if variable.start is not None else []
+            start += values if len(values) == size else [0.0] * size
+        pairs.append((position, offsets[variable.valueReference] + (index or 0)))
+    contract, fmu = (np.array(column, dtype=np.int64) for column in zip(*pairs)) if pairs else (
+        np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
+    identity = len(pairs) == len(names) == len(start) and bool(np.all(contract == fmu))
+    return TransferLayout(tuple(refs), len(start), contract, fmu, np.array(start), identity)
+
+
+@njit
+def copy_pairs(target, target_positions, source, source_positions):
+    """target[target_positions] = source[source_positions], compiled (numpy's fancy indexing allocates)."""
+    for k in range(target_positions.size):
+        target[target_positions[k]] = source[source_positions[k]]
+
+
 def _c_function(fmu, name):
     """The FMU's C function ``name`` called without ctypes' per-argument conversion (fmpy's argtypes): every
     argument is then passed as a ctypes object of the exact C type, which saves about 1 us per call."""
@@ -406,7 +480,7 @@ def _c_sizes(*arrays):
     return tuple(c_size_t(len(a)) for a in arrays)
 
 
-def _fmi2_exchange(fmu, vr_in, in_values, vr_out, out_values, vr_bool, bool_values):
+def _fmi2_exchange(fmu, vr_in, in_values, _n_in_values, vr_out, out_values, _n_out_values, vr_bool, bool_values):
     """set inputs, doStep, get outputs (and Booleans), each status checked as fmpy checks it."""
     from ctypes import c_double, c_void_p
 
@@ -436,8 +510,10 @@ def _fmi2_exchange(fmu, vr_in, in_values, vr_out, out_values, vr_bool, bool_valu
     return exchange
 
 
-def _fmi3_exchange(fmu, name, vr_in, in_values, vr_out, out_values, vr_bool, bool_values):
-    from ctypes import c_double, c_void_p, pointer
+def _fmi3_exchange(fmu, name, vr_in, in_values, n_in_values, vr_out, out_values, n_out_values, vr_bool,
+                   bool_values):
+    """As _fmi2_exchange; an array's value reference stands for all its elements (FMI 3.0 nValues)."""
+    from ctypes import c_double, c_size_t, c_void_p, pointer
 
     from fmpy.fmi1 import FMICallException
     from fmpy.fmi3 import fmi3Boolean, fmi3Float64
@@ -446,12 +522,13 @@ def _fmi3_exchange(fmu, name, vr_in, in_values, vr_out, out_values, vr_bool, boo
                                                ("SetFloat64", "DoStep", "GetFloat64", "GetBoolean"))
     component, t, h, no_set_prior = c_void_p(fmu.component), c_double(), c_double(), fmi3Boolean(True)
     (n_in, n_out, n_bool), booleans = _c_sizes(vr_in, vr_out, vr_bool), len(vr_bool) > 0
+    n_in_values, n_out_values = c_size_t(n_in_values), c_size_t(n_out_values)
     event, terminate, early, last = pointer(fmi3Boolean()), pointer(fmi3Boolean()), pointer(fmi3Boolean()), \
         pointer(fmi3Float64())
 
     def exchange(t_s, step_s):
         t.value, h.value = t_s, step_s
-        status = set_float(component, vr_in, n_in, in_values, n_in)
+        status = set_float(component, vr_in, n_in, in_values, n_in_values)
         if status > _WARNING:
             raise FMICallException("fmi3SetFloat64", status)
         status = do_step(component, t, h, no_set_prior, event, terminate, early, last)
@@ -459,7 +536,7 @@ def _fmi3_exchange(fmu, name, vr_in, in_values, vr_out, out_values, vr_bool, boo
             raise FMICallException("fmi3DoStep", status)
         if terminate.contents.value:
             raise SimulationError(f"FMU {name}: fmi3DoStep asked to terminate at t={t_s:.6g} s")
-        status = get_float(component, vr_out, n_out, out_values, n_out)
+        status = get_float(component, vr_out, n_out, out_values, n_out_values)
         if status > _WARNING:
             raise FMICallException("fmi3GetFloat64", status)
         if booleans:
