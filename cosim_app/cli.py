@@ -470,6 +470,9 @@ def _add_serve_command(commands) -> None:
                        help="master addresses served (required for a non-loopback --host)")
     serve.add_argument("--description-out", metavar="PATH",
                        help="where to write the description (default: <SLAVE>.dcpSlaveDescription.xml beside it)")
+    serve.add_argument("--registration-timeout-s", type=float, metavar="S",
+                       help="a registered master silent this long while the slave waits for it is dropped "
+                            "(default: dcp.registration_timeout_s or 5)")
     serve.add_argument("--quiet", action="store_true", help="no session log lines")
 
 

@@ -28,7 +28,7 @@ from time import perf_counter
 import numpy as np
 
 from cosim.contract import WRENCH_SIZE, Diagnostic, StepResult
-from cosim.dcp.server import DcpSlaveServer
+from cosim.dcp.server import REGISTRATION_TIMEOUT_S, DcpSlaveServer
 from cosim.errors import ConfigError
 from cosim.slave import ContactSlave
 
@@ -147,13 +147,13 @@ class RigServer(DcpSlaveServer):
     """A DCP slave in SRT on its own (drifting) clock whose output datagrams go through a DelayLine; the
     arguments of DcpSlaveServer plus the ``sensor`` settings."""
 
-    def __init__(self, slave, wheel, soil, description, host="127.0.0.1", port=0, op_mode="SRT", allow=None, *,
-                 sensor: SensorSettings):
+    def __init__(self, slave, wheel, soil, description, host="127.0.0.1", port=0, op_mode="SRT", allow=None,
+                 registration_timeout_s=REGISTRATION_TIMEOUT_S, *, sensor: SensorSettings):
         if op_mode != "SRT":
             raise ConfigError("sensor", f"an emulated rig serves in SRT only (latency, jitter and clock drift mean "
                                         f"nothing in lockstep), not {op_mode}: set dcp.op_mode: SRT or pass "
                                         f"--op-mode SRT")
-        super().__init__(slave, wheel, soil, description, host, port, op_mode, allow)
+        super().__init__(slave, wheel, soil, description, host, port, op_mode, allow, registration_timeout_s)
         self.sensor = sensor
         self.delay = DelayLine(self.sock, sensor.latency_s, sensor.jitter_s, np.random.default_rng([sensor.seed, 1]))
 

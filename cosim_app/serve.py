@@ -12,7 +12,8 @@ SLAVE.yaml (the keys as a scenario writes them; errors name the key path)::
     gravity: moon             # or gravity_m_per_s2 (default earth)
     soil: {preset: paper_table1}   # as a scenario's terrain soil
     contact: {type: bekker}        # as a scenario wheel's contact: any non-deforming tier, or an FMU
-    dcp: {name: front, host: 127.0.0.1, port: 0, op_mode: NRT, uuid: ...}   # optional; the command line wins
+    dcp: {name: front, host: 127.0.0.1, port: 0, op_mode: NRT, uuid: ..., registration_timeout_s: 5.0}
+                                   # optional; the command line wins
     sensor: {latency_s: 0.005, jitter_s: 0.001, force_noise_N: 2.0, ...}  # optional: an emulated test rig
                                    # (cosim_app.rig_emulator; SRT only)
 
@@ -39,7 +40,7 @@ import numpy as np
 
 from cosim.contract import CONTACT_PLANE, TERRAIN_WINDOW, ContactPlane, StepInput, WheelSpec, WheelState
 from cosim.dcp.description import canonical_description, write_slave_description
-from cosim.dcp.server import DcpSlaveServer
+from cosim.dcp.server import REGISTRATION_TIMEOUT_S, DcpSlaveServer
 from cosim.errors import ConfigError
 from cosim.terrain import SoilParameters
 
@@ -64,6 +65,7 @@ class ServeSpec:
     op_mode: str
     uuid: str
     sensor: SensorSettings | None = None  # a ``sensor`` section: served as an emulated rig
+    registration_timeout_s: float = REGISTRATION_TIMEOUT_S  # a silent master's registration is dropped after it
 
 
 def is_serve_data(data) -> bool:
@@ -94,6 +96,7 @@ def parse_serve(data, path: Path) -> ServeSpec:
     op_mode = dcp.string("op_mode", "NRT", choices=OP_MODES)
     default_uuid = uuid.uuid5(uuid.NAMESPACE_URL, f"rover-cosim:{path.resolve()}:{name}")
     given_uuid = dcp.string("uuid", str(default_uuid))
+    registration_timeout_s = dcp.number("registration_timeout_s", {"min_exclusive": 0.0}, REGISTRATION_TIMEOUT_S)
     dcp.done()
     sensor = read_sensor(top)
     top.done()
@@ -103,7 +106,7 @@ def parse_serve(data, path: Path) -> ServeSpec:
         raise ConfigError("dcp.uuid", f"not a UUID: {given_uuid!r}") from None
     wheel = WheelSpec(name, values["radius_m"], values["width_m"], values["mass_kg"], values["grouser_count"],
                       values["grouser_height_m"], supported_mass_kg, gravity)
-    return ServeSpec(wheel, soil, contact, name, host, port, op_mode, slave_uuid, sensor)
+    return ServeSpec(wheel, soil, contact, name, host, port, op_mode, slave_uuid, sensor, registration_timeout_s)
 
 
 def _refuse_deforming(contact: ContactSpec) -> None:
@@ -130,7 +133,7 @@ def build_server(spec: ServeSpec, allow=None, server_class=DcpSlaveServer, wrap=
         description = dataclasses.replace(description, description=f"{description.description}; {note}")
     slaves = iter([first])
     return server_class(lambda: next(slaves, None) or make(), spec.wheel, spec.soil, description, spec.host,
-                        spec.port, spec.op_mode, allow)
+                        spec.port, spec.op_mode, allow, spec.registration_timeout_s)
 
 
 def served(spec: ServeSpec, allow=None) -> DcpSlaveServer:
@@ -187,7 +190,8 @@ def serve(args) -> int:
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="%(message)s")
     spec = load_serve(args.slave)
     spec = dataclasses.replace(spec, host=args.host or spec.host, op_mode=args.op_mode or spec.op_mode,
-                               port=spec.port if args.port is None else args.port)
+                               port=spec.port if args.port is None else args.port,
+                               registration_timeout_s=args.registration_timeout_s or spec.registration_timeout_s)
     server = served(spec, args.allow or None)
     # handled before the description announces the server: a signal right after it must stop it cleanly
     with _stopped_by_signal(server) as received:

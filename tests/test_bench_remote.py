@@ -80,9 +80,9 @@ def test_thread_served_wheel_is_the_in_process_wheel_with_the_protocols_datagram
         stack.callback(remote.end)
         local = bench.started_slave(data)
         assert np.array_equal(bench.step_results(remote, steps[:20]), bench.step_results(local, steps[:20]))
-        # NRT step (design, session protocol): Data(inputs), STC_do_step, STC_send_outputs out; their RSP_acks,
-        # NTF COMPUTED, Data(outputs) and NTF RUNNING in
-        assert bench.counted_datagrams(remote, steps[20:]) == (3.0, 5.0)
+        # NRT step: Data(inputs), STC_do_step, STC_send_outputs out; their RSP_acks, NTF COMPUTING, COMPUTED,
+        # SENDING_D and RUNNING (every state the slave enters, as DCPLib's slaves announce them) and Data(outputs) in
+        assert bench.counted_datagrams(remote, steps[20:]) == (3.0, 7.0)
         # (data_out is counted after the send: the thread may not have got there yet)
         assert served.counters["data_in"] == 30 and served.counters["lost"] == served.counters["missing_inputs"] == 0
         figures = bench.timed_pass(remote.do_step, steps, None)

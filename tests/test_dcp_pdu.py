@@ -1,5 +1,6 @@
-"""DCP 1.0 PDU codec: byte-level conformance against datagrams written by hand from the PDU tables (DCP 1.0
-specification, DCPLib's pdu headers), round trips, strict rejection of malformed datagrams, a fuzz, sequence ids,
+"""DCP 1.0 PDU codec: byte-level conformance against datagrams derived by hand from DCPLib's PDU classes
+(`include/core/dcp/model/pdu/*.hpp` in ../shared/third_party/DCPLib: each GET_FUN(name, type, offset) is a field at
+that byte offset after the type id, SIZE_HANDLING(n) the PDU's length; what DCPLib puts on the wire), round trips, strict rejection of malformed datagrams, a fuzz, sequence ids,
 and the lossy relay the protocol tests use."""
 from __future__ import annotations
 
@@ -23,8 +24,12 @@ from dcp_relay import Faults, LossyRelay
 UUID_TEXT = "12345678-9abc-def0-1122-334455667788"
 UDP = TransportProtocol.UDP_IPV4
 
-# (PDU, its datagram written by hand from the layout table: fields in wire order, little-endian)
+# (PDU, its datagram derived by hand from DCPLib's class of that PDU, cited above each group: fields at the GET_FUN
+# offsets, little-endian as DCPLib writes them on x86, the length its SIZE_HANDLING)
 CONFORMANCE = [
+    # DcpPduBasic.hpp: getPduSeqId u16 @1, getReceiver u8 @3; DcpPduStc.hpp: getStateId u8 @4 (5 bytes);
+    # DcpPduStcRegister.hpp: getSlaveUuid 16 bytes @5 (dcp/helper/Helper.hpp convertToUUID: the bytes in the order
+    # the text writes them), getOpMode @21, getMajorVersion @22, getMinorVersion @23, SIZE_HANDLING(24)
     (Register(1, 1, State.ALIVE, uuid.UUID(UUID_TEXT).bytes, OpMode.NRT, 1, 0),
      "01"                                    # type STC_register
      "0100"                                  # pdu_seq_id 1
@@ -43,11 +48,13 @@ CONFORMANCE = [
      "04 0400 01 03"),
     (Initialize(5, 1, State.CONFIGURED),
      "05 0500 01 05"),
+    # DcpPduStcRun.hpp: getStartTime i64 @5, SIZE_HANDLING(13)
     (Run(6, 1, State.CONFIGURED, 1_700_000_000),
      "06 0600 01 05"
      "00f1536500000000"),                    # start_time i64 = 0x6553f100
     (Run(6, 1, State.CONFIGURED, -1),
      "06 0600 01 05 ffffffffffffffff"),      # start_time -1 (two's complement)
+    # DcpPduStcDoStep.hpp: getSteps u32 @5, SIZE_HANDLING(9)
     (DoStep(5, 1, State.RUNNING, 1),
      "07 0500 01 0b 01000000"),              # STC_do_step, seq 5, receiver 1, RUNNING = 11, steps u32 1
     (SendOutputs(8, 1, State.COMPUTED),
@@ -56,24 +63,31 @@ CONFORMANCE = [
      "09 0900 01 0b"),
     (Reset(10, 1, State.STOPPED),
      "0a 0a00 01 10"),
+    # DcpPduCfgTimeRes.hpp: getNumerator u32 @4, getDenominator u32 @8, SIZE_HANDLING(12)
     (TimeRes(11, 1, 1, 1000),
      "20 0b00 01"                            # CFG_time_res, seq 11, receiver 1
      "01000000"                              # numerator u32 1
      "e8030000"),                            # denominator u32 1000
+    # DcpPduCfgSteps.hpp: getSteps u32 @4, getDataId u16 @8, SIZE_HANDLING(10)
     (Steps(12, 1, 2, 1),
      "21 0c00 01"
      "01000000"                              # steps u32 1 (before data_id on the wire)
      "0200"),                                # data_id u16 2
+    # DcpPduCfgInput.hpp: getDataId u16 @4, getPos u16 @6, getTargetVr u64 @8, getSourceDataType u8 @16 (17)
     (ConfigInput(13, 1, 1, 3, 0x0102030405060708, DataType.FLOAT64),
      "22 0d00 01"
      "0100"                                  # data_id 1
      "0300"                                  # pos 3
      "0807060504030201"                      # target_vr u64
      "09"),                                  # source_data_type float64 = 9
+    # DcpPduCfgOutput.hpp: getDataId @4, getPos @6, getSourceVr u64 @8, SIZE_HANDLING(16)
     (ConfigOutput(14, 1, 2, 0, 20),
      "23 0e00 01 0200 0000 1400000000000000"),  # data_id 2, pos 0, source_vr 20
+    # DcpPduBasic.hpp: CFG_clear, INF_state and INF_error are the basic 4 bytes
     (ConfigClear(15, 1),
      "24 0f00 01"),
+    # DcpPduCfgNetworkInformation.hpp: getDataId u16 @4, getTransportProtocol u8 @6; its IPv4 form getPort u16
+    # @7, getIpAddress u32 @9, SIZE_HANDLING(13) (asio's address_v4::to_ulong(); the dissector prints bytes 12..9)
     (TargetNetworkInformation(16, 1, 2, UDP, 5555, "127.0.0.1"),
      "25 1000 01"
      "0200"                                  # data_id 2
@@ -84,6 +98,7 @@ CONFORMANCE = [
      "26 1100 01 0100 00 50c3 1401a8c0"),    # port 0xc350, ip 0xc0a80114
     (SourceNetworkInformation(17, 1, 1, TransportProtocol.TCP_IPV4, 80, "10.0.0.2"),
      "26 1100 01 0100 04 5000 0200000a"),    # TCP_IPv4 = 4 has the same layout
+    # DcpPduCfgParameter.hpp: getParameterVr u64 @4, getSourceDataType u8 @12, getConfiguration @13
     (ConfigParameter(18, 1, 30, DataType.FLOAT64, bytes.fromhex("000000000000f83f")),
      "27 1200 01"
      "1e00000000000000"                      # parameter_vr u64 30
@@ -91,28 +106,38 @@ CONFORMANCE = [
      "000000000000f83f"),                    # configuration: 1.5 as float64
     (ConfigParameter(18, 1, 30, DataType.UINT8, b""),
      "27 1200 01 1e00000000000000 00"),      # an empty configuration
+    # DcpPduCfgScope.hpp: getDataId u16 @4, getScope u8 @6, SIZE_HANDLING(7)
     (ConfigScope(19, 1, 1, Scope.RUN_NON_REAL_TIME),
      "2b 1300 01 0100 02"),                  # data_id 1, scope Run_NonRealTime = 2
     (InfState(20, 1),
      "80 1400 01"),
     (InfError(21, 1),
      "81 1500 01"),
+    # the responses as DCPLib lays them out: include/core/dcp/model/pdu/DcpPduRspAck.hpp (GET_FUN offsets count
+    # from the type id: getRespSeqId u16 @1, getSender u8 @3, SIZE_HANDLING(4)); the other responses derive from it
     (Ack(4, 1),
      "b0"                                    # RSP_ack
-     "01"                                    # sender 1 (before resp_seq_id on the wire)
-     "0400"),                                # resp_seq_id 4
+     "0400"                                  # resp_seq_id 4 @1
+     "01"),                                  # sender 1 @3
+    (Ack(0x0102, 7),
+     "b0 0201 07"),                          # resp_seq_id 0x0102 little-endian, then the sender
+    # DcpPduRspNack.hpp: getExpSeqId u16 @4, getErrorCode u16 @6, SIZE_HANDLING(8)
     (Nack(5, 1, ErrorCode.PDU_NOT_ALLOWED_IN_THIS_STATE, 6),
-     "b1 01 0500"
-     "0600"                                  # exp_seq_id 6
-     "0310"),                                # error_code 0x1003
+     "b1 0500 01"
+     "0600"                                  # exp_seq_id 6 @4
+     "0310"),                                # error_code 0x1003 @6
+    # DcpPduRspStateAck.hpp: getStateId u8 @4, SIZE_HANDLING(5)
     (StateAck(20, 1, State.RUNNING),
-     "b2 01 1400 0b"),
+     "b2 1400 01 0b"),
+    # DcpPduRspErrorAck.hpp: getErrorCode u16 @4, SIZE_HANDLING(6)
     (ErrorAck(21, 1, ErrorCode.NONE),
-     "b3 01 1500 0000"),
+     "b3 1500 01 0000"),
     (ErrorAck(21, 1, ErrorCode.INVALID_LENGTH),
-     "b3 01 1500 0120"),                     # 0x2001
+     "b3 1500 01 0120"),                     # 0x2001
+    # DcpPduNtfStateChanged.hpp: getSender u8 @1, getStateId u8 @2, SIZE_HANDLING(3)
     (StateChanged(1, State.COMPUTED),
      "e0 01 0d"),                            # NTF_state_changed, sender 1, COMPUTED
+    # DcpPduDatInputOutput.hpp: getPduSeqId u16 @1, getDataId u16 @3, getPayload @5
     (Data(0x1234, 1, bytes.fromhex("000000000000f03f 00000000000000c0")),
      "f0"                                    # DAT_input_output
      "3412"                                  # pdu_seq_id 0x1234

@@ -342,7 +342,8 @@ PIPELINE_FAULTS = {  # name: (relay options, master's retransmissions, missing o
     "do_step duplicated": (dict(to_server=Faults(types={PduType.STC_DO_STEP}, duplicate_at={5})), 0, 0, 0, 1),
     "the step's ACKs and NTFs lost": (dict(fault=_drop_at_step(5, {(ACK, 0), (ACK, 1), (NTF, 0), (NTF, 1)})),
                                       0, 0, 0, 0),
-    "send_outputs' ACK and the outputs lost": (dict(fault=_drop_at_step(5, {(ACK, 1), (DAT, 0)})), 2, 1, 0, 2),
+    # the unanswered send_outputs sent again (answered from the slave's kept responses), then INF_state: RUNNING
+    "send_outputs' ACK and the outputs lost": (dict(fault=_drop_at_step(5, {(ACK, 1), (DAT, 0)})), 1, 1, 0, 1),
 }
 
 
@@ -446,9 +447,11 @@ def test_a_nack_names_the_request_and_the_dcp_error(wheel_soil, tmp_path):
     wheel, soil = wheel_soil
     with served(tmp_path, wheel, soil, op_mode="SRT") as (server, description):
         slave = dcp_slave(description)  # NRT asked, the server serves SRT
+        slave.setup(wheel, soil)  # found there and ALIVE; the registration comes with the first step
+        slave.start(0.0)
         with pytest.raises(SimulationError, match=r"^remote slave of wheel 'front' at 127\.0\.0\.1:\d+: STC_register "
-                                                  r"refused with INVALID_OP_MODE during set-up$"):
-            slave.setup(wheel, soil)
+                                                  r"refused with INVALID_OP_MODE at t=0 s$"):
+            slave.do_step(next(iter(wheel_states(wheel.wheel_id, 1))))
         slave.end()
 
 

@@ -123,12 +123,16 @@ class Master:
         assert reply == dcp.Ack(self.seq, 1), reply
         return reply
 
-    def notified(self, state):
-        assert self.receive() == dcp.StateChanged(1, state)
+    def notified(self, *states):
+        """The next datagrams are NTF_state_changed of ``states``, in order (a DCPLib slave announces every
+        state it enters, the ones a request moves it to included)."""
+        for state in states:
+            assert self.receive() == dcp.StateChanged(1, state)
 
     def configure(self, inputs, outputs, resolution=(1, 1000)):
         """register .. CONFIGURED with ``inputs`` / ``outputs`` (variable names) in pos order."""
         self.ack(dcp.Register, State.ALIVE, self.uuid, self.server.op_mode)
+        self.notified(State.CONFIGURATION)
         self.ack(dcp.TimeRes, *resolution)
         self.ack(dcp.Steps, 1, 1)
         self.ack(dcp.Steps, 2, 1)
@@ -139,14 +143,15 @@ class Master:
         self.ack(dcp.SourceNetworkInformation, 1, dcp.TransportProtocol.UDP_IPV4, self.server.port, "127.0.0.1")
         self.ack(dcp.TargetNetworkInformation, 2, dcp.TransportProtocol.UDP_IPV4, self.port, "127.0.0.1")
         self.ack(dcp.Prepare, State.CONFIGURATION)
-        self.notified(State.PREPARED)
+        self.notified(State.PREPARING, State.PREPARED)
         self.ack(dcp.Configure, State.PREPARED)
-        self.notified(State.CONFIGURED)
+        self.notified(State.CONFIGURING, State.CONFIGURED)
 
     def run(self, start_time=0):
         self.ack(dcp.Run, State.CONFIGURED, start_time)
-        self.notified(State.SYNCHRONIZED)
+        self.notified(State.SYNCHRONIZING, State.SYNCHRONIZED)
         self.ack(dcp.Run, State.SYNCHRONIZED, start_time)
+        self.notified(State.RUNNING)
 
     def send_inputs(self, values, seq=None):
         seq = self.data_seq if seq is None else seq
@@ -156,9 +161,13 @@ class Master:
     def step(self, values, state=State.RUNNING) -> np.ndarray:
         """One NRT step: inputs, do_step, send_outputs; the outputs."""
         self.send_inputs(values)
+        return self.step_without_inputs(state)
+
+    def step_without_inputs(self, state=State.RUNNING) -> np.ndarray:
         self.ack(dcp.DoStep, state, 1)
-        self.notified(State.COMPUTED)
+        self.notified(State.COMPUTING, State.COMPUTED)
         self.ack(dcp.SendOutputs, State.COMPUTED)
+        self.notified(State.SENDING_D)
         data = self.receive()
         assert isinstance(data, dcp.Data) and data.data_id == 2, data
         self.notified(State.RUNNING)
@@ -167,10 +176,11 @@ class Master:
     def finish(self):
         self.finish_from(State.RUNNING)
         self.ack(dcp.Deregister, State.STOPPED)
+        self.notified(State.ALIVE)
 
     def finish_from(self, state):
         self.ack(dcp.Stop, state)
-        self.notified(State.STOPPED)
+        self.notified(State.STOPPING, State.STOPPED)
 
 
 @pytest.fixture
@@ -230,8 +240,9 @@ def test_the_optional_initialization_returns_to_configured_and_the_session_runs_
         inputs, outputs = _names(server.description, "input"), _names(server.description, "output")
         master.configure(inputs, outputs)
         master.ack(dcp.Initialize, State.CONFIGURED)
-        master.notified(State.INITIALIZED)
+        master.notified(State.INITIALIZING, State.INITIALIZED)
         master.ack(dcp.SendOutputs, State.INITIALIZED)
+        master.notified(State.SENDING_I)
         data = master.receive()
         assert isinstance(data, dcp.Data) and data.data_id == 2 and len(data.payload) == 8 * len(outputs)
         master.notified(State.CONFIGURED)
@@ -288,11 +299,12 @@ def test_retransmitted_request_gets_the_same_response_and_is_not_executed_again(
         _echo_session(master)
         master.send_inputs(_inputs(0.5, 0.0))
         ack = master.request(dcp.DoStep, State.RUNNING, 1)
-        master.notified(State.COMPUTED)
+        master.notified(State.COMPUTING, State.COMPUTED)
         master.send(master.last)  # the master did not see the ACK: it sends the same request again
         assert master.receive() == ack
         assert master.nothing_arrives()  # no second COMPUTED: not stepped again
         master.ack(dcp.SendOutputs, State.COMPUTED)
+        master.notified(State.SENDING_D)
         outputs = np.frombuffer(master.receive().payload, "<f8")
         master.notified(State.RUNNING)
         assert server.counters["retransmissions"] == 1
@@ -311,7 +323,8 @@ def test_the_last_eight_acknowledged_requests_are_answered_again_unexecuted_a_na
         master.send_inputs(_inputs(0.5, 0.0))
         master.send(do_step(s))
         master.send(send_outputs(s + 1))
-        assert [type(r) for r in master.replies_until_in_step()] == [dcp.Ack, dcp.StateChanged, dcp.Ack, dcp.Data,
+        assert [type(r) for r in master.replies_until_in_step()] == [dcp.Ack, dcp.StateChanged, dcp.StateChanged,
+                                                                      dcp.Ack, dcp.StateChanged, dcp.Data,
                                                                       dcp.StateChanged]
         # do_step(s) again, behind its send_outputs and an INF_state: the same ACK, not stepped again
         master.send(do_step(s))
@@ -325,10 +338,11 @@ def test_the_last_eight_acknowledged_requests_are_answered_again_unexecuted_a_na
         assert master.receive() == dcp.Nack(s + 1, 1, ErrorCode.PDU_NOT_ALLOWED_IN_THIS_STATE, s + 2)
         master.send(do_step(s))
         assert master.receive() == dcp.Ack(s, 1)
-        master.notified(State.COMPUTED)
+        master.notified(State.COMPUTING, State.COMPUTED)
         # ... so that the same send_outputs sent again is executed
         master.send(send_outputs(s + 1))
         assert master.receive() == dcp.Ack(s + 1, 1)
+        master.notified(State.SENDING_D)
         outputs = np.frombuffer(master.receive().payload, "<f8")
         master.notified(State.RUNNING)
         # eight acknowledged requests later do_step(s) is no longer a retransmission: a new step
@@ -336,7 +350,7 @@ def test_the_last_eight_acknowledged_requests_are_answered_again_unexecuted_a_na
             master.request(dcp.InfState)
         master.send(do_step(s))
         assert master.receive() == dcp.Ack(s, 1)
-        master.notified(State.COMPUTED)
+        master.notified(State.COMPUTING, State.COMPUTED)
         counters = dict(server.counters)
     assert outputs[0] == 0.7 and outputs[7] == 2.0  # the second step's inputs, the slave's second step
     assert counters["retransmissions"] == 1 and counters["nacks"] == 1 and counters["data_out"] == 2
@@ -348,10 +362,13 @@ def test_request_in_the_wrong_state_is_nacked(master_of):
         assert master.request(dcp.DoStep, State.ALIVE, 1) == \
             dcp.Nack(master.seq, 1, ErrorCode.PDU_NOT_ALLOWED_IN_THIS_STATE, master.seq + 1)
         master.ack(dcp.Register, State.ALIVE, master.uuid, dcp.OpMode.NRT)
+        master.notified(State.CONFIGURATION)
         assert master.request(dcp.Run, State.CONFIGURATION, 0).error_code == ErrorCode.PDU_NOT_ALLOWED_IN_THIS_STATE
         assert master.request(dcp.Prepare, State.RUNNING).error_code == ErrorCode.INVALID_STATE_ID
-        # prepare before the inputs are configured: refused, the slave stays where it is
-        assert master.request(dcp.Prepare, State.CONFIGURATION).error_code == ErrorCode.INCOMPLETE_CONFIGURATION
+        # prepare with a gap in the inputs' positions: refused, the slave stays where it is
+        master.ack(dcp.ConfigInput, 1, 1, master.vr["position_x_m"], dcp.DataType.FLOAT64)
+        assert master.request(dcp.Prepare, State.CONFIGURATION).error_code == \
+            ErrorCode.INCOMPLETE_CONFIG_GAP_INPUT_POS
         assert master.request(dcp.ConfigInput, 1, 0, 999, dcp.DataType.FLOAT64).error_code == \
             ErrorCode.INVALID_VALUE_REFERENCE
         assert master.request(dcp.TargetNetworkInformation, 2, dcp.TransportProtocol.UDP_IPV4, 4000,
@@ -374,6 +391,7 @@ def test_a_second_master_is_refused_while_one_is_registered(master_of):
     with served(EchoSlave) as server:
         first, second = master_of(server), master_of(server)
         first.ack(dcp.Register, State.ALIVE, first.uuid, dcp.OpMode.NRT)
+        first.notified(State.CONFIGURATION)
         reply = second.request(dcp.Register, State.ALIVE, second.uuid, dcp.OpMode.NRT)
         assert reply.error_code == ErrorCode.PDU_NOT_ALLOWED_IN_THIS_STATE
         second.send_inputs(_inputs(9.0, 0.0))
@@ -382,19 +400,51 @@ def test_a_second_master_is_refused_while_one_is_registered(master_of):
         assert server.counters["foreign"] == 2
 
 
+def test_a_silent_master_is_dropped_while_the_slave_waits_for_it_and_gives_way_to_another_when_stepping(
+        master_of):
+    timeout_s = 0.3
+    with served(EchoSlave, registration_timeout_s=timeout_s) as server:
+        first, second = master_of(server), master_of(server)
+        first.ack(dcp.Register, State.ALIVE, first.uuid, dcp.OpMode.NRT)  # then dies in CONFIGURATION
+        first.notified(State.CONFIGURATION)
+        registered_at = time.perf_counter()
+        while server.state != State.ALIVE and time.perf_counter() - registered_at < 10 * timeout_s:
+            time.sleep(0.01)
+        dropped_after_s = time.perf_counter() - registered_at
+        assert server.state == State.ALIVE and server.counters["dropped_registrations"] == 1
+        assert timeout_s <= dropped_after_s < timeout_s + 0.5
+        # the second master runs and then falls silent while RUNNING: kept (a master may compute for long) ...
+        _echo_session(second)
+        second.step(_inputs(0.1, 0.0))
+        time.sleep(2 * timeout_s)
+        assert server.state == State.RUNNING and server.counters["dropped_registrations"] == 1
+        # ... until another master asks for the slave: the silent registration gives way
+        first.seq = 0
+        first.ack(dcp.Register, State.ALIVE, first.uuid, dcp.OpMode.NRT)
+        first.notified(State.CONFIGURATION)
+        assert server.counters["dropped_registrations"] == 2
+
+
+def test_inputs_not_configured_keep_their_start_values(master_of):
+    with served(EchoSlave) as server:
+        master = master_of(server)
+        master.configure(["position_x_m"], _names(server.description, "output"))
+        master.run()
+        outputs = master.step([0.4])
+        master.finish()
+    starts = {v.name: v.start for v in server.description.variables}
+    assert outputs[0:3].tolist() == [0.4, starts["position_y_m"], starts["position_z_m"]] == [0.4, 0.0, 0.125]
+
+
 def test_data_sequence_ids_lost_duplicated_reordered_and_missing_inputs_counted(master_of):
     with served(EchoSlave) as server:
         master = master_of(server)
         _echo_session(master)
         for seq, x in ((0, 0.0), (1, 0.1), (3, 0.3), (2, 0.2), (2, 0.2), (3, 0.3), (1, 0.1)):
             master.send_inputs(_inputs(x, 0.0), seq=seq)
-        master.ack(dcp.DoStep, State.RUNNING, 1)
-        master.notified(State.COMPUTED)
-        master.ack(dcp.SendOutputs, State.COMPUTED)
-        newest = np.frombuffer(master.receive().payload, "<f8")
-        master.notified(State.RUNNING)
+        newest = master.step_without_inputs()
         master.ack(dcp.DoStep, State.RUNNING, 1)  # no new inputs: the last ones again, counted
-        master.notified(State.COMPUTED)
+        master.notified(State.COMPUTING, State.COMPUTED)
         counters = dict(server.counters)
     assert newest[0] == 0.3  # seq 3's, not the late seq 2's
     assert (counters["lost"], counters["reordered"], counters["duplicated"]) == (1, 1, 3)
@@ -468,6 +518,7 @@ def test_fuzz_in_every_state_nack_or_drop_counters_add_up_and_a_valid_session_fo
     try:
         fuzz()
         master.ack(dcp.Register, State.ALIVE, master.uuid, dcp.OpMode.NRT)
+        master.notified(State.CONFIGURATION)
         fuzz()
         master.ack(dcp.TimeRes, 1, 1000)
         master.ack(dcp.Steps, 2, 1)
@@ -476,23 +527,25 @@ def test_fuzz_in_every_state_nack_or_drop_counters_add_up_and_a_valid_session_fo
         for pos, name in enumerate(outputs):
             master.ack(dcp.ConfigOutput, 2, pos, master.vr[name])
         master.ack(dcp.Prepare, State.CONFIGURATION)
-        master.notified(State.PREPARED)
+        master.notified(State.PREPARING, State.PREPARED)
         fuzz()
         master.ack(dcp.Configure, State.PREPARED)
-        master.notified(State.CONFIGURED)
+        master.notified(State.CONFIGURING, State.CONFIGURED)
         fuzz()
         master.ack(dcp.Run, State.CONFIGURED, 0)
-        master.notified(State.SYNCHRONIZED)
+        master.notified(State.SYNCHRONIZING, State.SYNCHRONIZED)
         fuzz()
         master.ack(dcp.Run, State.SYNCHRONIZED, 0)
+        master.notified(State.RUNNING)
         fuzz()
         master.send_inputs(_inputs(0.5, 0.0))
         master.ack(dcp.DoStep, State.RUNNING, 1)
-        master.notified(State.COMPUTED)
+        master.notified(State.COMPUTING, State.COMPUTED)
         fuzz()
         master.finish_from(State.COMPUTED)
         fuzz()
         master.ack(dcp.Deregister, State.STOPPED)
+        master.notified(State.ALIVE)
         assert sent[0] == 3000
         counters, sent_by_both = dict(server.counters), master.sent + stranger.sent
         nacks = [r for r in replies if isinstance(r, dcp.Nack)]

@@ -398,7 +398,7 @@ CANONICAL_PLANE_INPUTS = (("terrain_point", _axes("terrain_point", "_m"), "m"),
 CANONICAL_WRENCH = (("force", _axes("force", "_N"), "N"), ("torque", _axes("torque", "_Nm"), "N.m"))
 WRENCH_OUTPUTS = tuple(name for _, names, _ in CANONICAL_WRENCH for name in names)
 RADIUS_PARAMETER, WIDTH_PARAMETER = "wheel_radius_m", "wheel_width_m"
-# an input's start: the wheel at rest, unrotated, on a level plane
+# an input's start: the wheel at rest, unrotated, on a level plane (its centre one radius above it)
 _INPUT_STARTS = {"rotation_11": 1.0, "rotation_22": 1.0, "rotation_33": 1.0, "terrain_normal_z": 1.0}
 
 
@@ -410,7 +410,8 @@ def canonical_description(name: str, uuid, host: str, port: int, diagnostics, ne
     outputs, the served wheel's radius and width as parameters; all Float64, value references from 1.
     ``time_resolution`` is recommended, not fixed: the server takes any CFG_time_res."""
     inputs = CANONICAL_INPUTS + (CANONICAL_PLANE_INPUTS if needs_plane else ())
-    rows = [(n, "input", unit, _INPUT_STARTS.get(n, 0.0), "") for _, names, unit in inputs for n in names]
+    starts = {**_INPUT_STARTS, "position_z_m": float(wheel_radius_m)}  # the rim touching the plane
+    rows = [(n, "input", unit, starts.get(n, 0.0), "") for _, names, unit in inputs for n in names]
     rows += [(n, "output", unit, None, "") for _, names, unit in CANONICAL_WRENCH for n in names]
     rows += [(d.name, "output", d.unit, None, d.description) for d in diagnostics]
     rows += [(RADIUS_PARAMETER, "parameter", "m", float(wheel_radius_m), "served wheel's radius (informative)"),

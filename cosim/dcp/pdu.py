@@ -1,8 +1,9 @@
 """DCP 1.0 PDUs: the protocol's constants, one frozen dataclass per PDU type used here, `encode` / strict `decode`,
 and a dataclass-free fast path for the per-step Data PDU.
 
-Wire format (DCP 1.0 PDU tables, checked against DCPLib's `include/core/dcp/model/pdu/*.hpp` and
-`model/constant/*.hpp`): every field little-endian, no padding; the type id is the first byte. Over UDP/IPv4
+Wire format: as DCPLib, the Modelica Association's implementation, puts it on the wire (its
+`include/core/dcp/model/pdu/*.hpp` and `model/constant/*.hpp`; interoperability with it is tested): every field
+little-endian, no padding; the type id is the first byte. Over UDP/IPv4
 one datagram is exactly one PDU: DCPLib keeps a 4-byte length indicator in front of its PDU buffers
 (`PDU_LENGTH_INDICATOR_SIZE`, its field offsets count from after it), but its UDP socket sends
 `serializePdu()` = the buffer after those 4 bytes, `getPduSize()` long, and receives into the buffer at +4: the
@@ -20,8 +21,10 @@ Layouts (byte offsets; S = pdu_seq_id u16, R = receiver u8, St = state_id u8):
   TCP_IPv4 port u16 @7, ip_address u32 @9 (13; the address as the integer a.b.c.d = a<<24|b<<16|c<<8|d,
   stored little-endian like every field, so 127.0.0.1 is `01 00 00 7f`). CFG_scope: S, R, data_id @4,
   scope u8 @6 (7). CFG_parameter: S, R, parameter_vr u64 @4, source_data_type u8 @12, configuration @13 (>= 13).
-- RSP_ack: sender u8 @1, resp_seq_id u16 @2 (4); RSP_nack: + exp_seq_id u16 @4, error_code u16 @6 (8);
-  RSP_state_ack: + state_id @4 (5); RSP_error_ack: + error_code u16 @4 (6). NTF_state_changed: sender @1,
+- RSP_ack: resp_seq_id u16 @1, sender u8 @3 (4); RSP_nack: + exp_seq_id u16 @4, error_code u16 @6 (8);
+  RSP_state_ack: + state_id @4 (5); RSP_error_ack: + error_code u16 @4 (6) (DCPLib's `DcpPduRspAck.hpp` and the
+  classes deriving from it; its Wireshark dissector agrees for RSP_ack, RSP_state_ack and RSP_error_ack and
+  misplaces RSP_nack's sender and exp_seq_id: the headers are what DCPLib sends). NTF_state_changed: sender @1,
   state_id @2 (3). DAT_input_output: S @1, data_id u16 @3, payload @5 (>= 5).
 - slave_uuid: the 16 bytes in the order the UUID's text writes them (`uuid.UUID(text).bytes`).
 The remaining types DCP defines (CFG_tunable_parameter, CFG_param_network_information, CFG_logging, INF_log,
@@ -474,10 +477,10 @@ _LAYOUTS = (
     _Layout(PduType.CFG_SCOPE, ConfigScope, struct.Struct("<BHBHB"), ("seq", "receiver", "data_id", "scope")),
     _Layout(PduType.INF_STATE, InfState, struct.Struct("<BHB"), ("seq", "receiver")),
     _Layout(PduType.INF_ERROR, InfError, struct.Struct("<BHB"), ("seq", "receiver")),
-    _Layout(PduType.RSP_ACK, Ack, struct.Struct("<BBH"), ("sender", "resp_seq")),
-    _Layout(PduType.RSP_NACK, Nack, struct.Struct("<BBHHH"), ("sender", "resp_seq", "exp_seq", "error_code")),
-    _Layout(PduType.RSP_STATE_ACK, StateAck, struct.Struct("<BBHB"), ("sender", "resp_seq", "state")),
-    _Layout(PduType.RSP_ERROR_ACK, ErrorAck, struct.Struct("<BBHH"), ("sender", "resp_seq", "error_code")),
+    _Layout(PduType.RSP_ACK, Ack, struct.Struct("<BHB"), ("resp_seq", "sender")),
+    _Layout(PduType.RSP_NACK, Nack, struct.Struct("<BHBHH"), ("resp_seq", "sender", "exp_seq", "error_code")),
+    _Layout(PduType.RSP_STATE_ACK, StateAck, struct.Struct("<BHBB"), ("resp_seq", "sender", "state")),
+    _Layout(PduType.RSP_ERROR_ACK, ErrorAck, struct.Struct("<BHBH"), ("resp_seq", "sender", "error_code")),
     _Layout(PduType.NTF_STATE_CHANGED, StateChanged, struct.Struct("<BBB"), ("sender", "state")),
 )
 _BY_TYPE_ID = {layout.type_id: layout for layout in _LAYOUTS}

@@ -164,9 +164,10 @@ def time_resolution(step_s: float, offered=()) -> tuple[int, int, int]:
 
 # -- the session -----------------------------------------------------------------------------------------------
 _ACK, _NTF, _DAT = PduType.RSP_ACK.value, PduType.NTF_STATE_CHANGED.value, PduType.DAT_INPUT_OUTPUT.value
-_ACK_PDU = struct.Struct("<BBH")  # type, sender, resp_seq
+_ACK_PDU = struct.Struct("<BHB")  # type, resp_seq, sender
 _SEQ = struct.Struct("<H")
 _ACKED = object()  # the response of a request answered by RSP_ack
+_HAD = object()  # a re-sent request a strict slave refused as a seq it had taken: its first answer was lost
 _STATES = tuple(State)  # by value, without the enum's lookup
 _RUNNING, _COMPUTED = State.RUNNING, State.COMPUTED
 
@@ -198,9 +199,12 @@ class DcpSession:
         self._next_seq = 1
         self._pending_seq = -1
         self._response = None
-        # NRT: the seqs of the step's STC_do_step and STC_send_outputs, and what came back for them
-        self.step_seq = self.outputs_seq = -1
-        self.outputs_acked = False
+        # NRT: the step's two requests (datagrams reused, seqs written in place) and what came back for them
+        self.do_step = self.send_outputs = None  # set when the run starts
+        self.step_seq, self.outputs_seq = -1, None  # outputs_seq None: STC_send_outputs not (validly) sent
+        self.step_answered = self.outputs_answered = self.outputs_acked = False
+        self.outputs_sent = 0  # STC_send_outputs sent in this step (a second one counts as a retransmission)
+        self.pipelined = True  # False once the slave is seen computing on its own thread (see _on_outputs_nack)
         self.refusal = None  # (request name, error code) of a NACK that ends the step
         self.retransmissions = self.malformed = self.unexpected = 0
         self.broken = False  # gone or hung: nothing more is sent at the end
@@ -227,7 +231,14 @@ class DcpSession:
             while self._response is None and self.pump(retry_at, name, t_s):
                 pass
             if self._response is not None:
-                response, self._response, self._pending_seq = self._response, None, -1
+                response, self._response = self._response, None
+                if _sequence_refused(response):
+                    if seq_after(seq, response.exp_seq) >= 1:  # it had this request already: its answer was lost
+                        self._pending_seq = -1
+                        return _HAD
+                    datagram, seq = self.renumbered(datagram, response.exp_seq), response.exp_seq
+                    continue  # it expects an earlier seq (requests lost): this one takes it
+                self._pending_seq = -1
                 if isinstance(response, pdu.Nack):
                     raise SimulationError(f"{self.describe}: {name} refused with "
                                           f"{_error_name(response.error_code)} {_when(t_s)}")
@@ -237,6 +248,14 @@ class DcpSession:
                 raise SlaveUnavailable(f"{self.describe}: no answer to {name} within {self.timeout_s:g} s "
                                        f"{_when(t_s)}")
             self.retransmissions += 1
+
+    def renumbered(self, datagram, seq: int) -> bytearray:
+        """``datagram`` (a request) with pdu_seq_id ``seq``, the session's numbering continuing after it (a strict
+        slave refuses any seq but the one after the last it took)."""
+        datagram = bytearray(datagram)
+        _SEQ.pack_into(datagram, 1, seq)
+        self._pending_seq, self._next_seq = seq, (seq + 1) & _SEQ_MASK
+        return datagram
 
     def transition(self, make, name: str, t_s: float | None, accepted: State, reached: State | None = None):
         """A state-changing request: ``accepted`` once acknowledged, then (if given) wait for ``reached``, which
@@ -263,14 +282,49 @@ class DcpSession:
         if isinstance(response, pdu.StateAck):
             self.state = response.state
 
-    # -- the pipelined NRT step ----------------------------------------------------------------------------
-    def begin_step(self, step_seq: int, outputs_seq: int) -> None:
-        self.step_seq, self.outputs_seq = step_seq, outputs_seq
-        self.outputs_acked, self.refusal = False, None
+    # -- the NRT step --------------------------------------------------------------------------------------
+    def send_step(self, t_s: float) -> None:
+        """STC_do_step, and STC_send_outputs right behind it while the slave takes it so (pipelined)."""
+        self.step_seq = self.next_seq()
+        _SEQ.pack_into(self.do_step, 1, self.step_seq)
+        self.step_answered = self.outputs_answered = self.outputs_acked = False
+        self.outputs_seq, self.outputs_sent, self.refusal = None, 0, None
+        self.send(self.do_step, "STC_do_step", t_s)
+        if self.pipelined:
+            self.request_outputs(t_s)
+
+    def request_outputs(self, t_s: float) -> None:
+        """STC_send_outputs with a fresh seq (a NACKed request's seq is spent)."""
+        self.outputs_seq = self.next_seq()
+        _SEQ.pack_into(self.send_outputs, 1, self.outputs_seq)
+        self.outputs_answered = False
+        self.outputs_sent += 1
+        if self.outputs_sent > 1:
+            self.retransmissions += 1
+        self.send(self.send_outputs, "STC_send_outputs", t_s)
+
+    def outputs_due(self) -> bool:
+        """The slave COMPUTED and no valid STC_send_outputs on its way: the master must send one."""
+        return self.state is _COMPUTED and (self.outputs_seq is None or (self.outputs_answered
+                                                                         and not self.outputs_acked))
 
     def outputs_gone(self) -> bool:
-        """The step's STC_send_outputs acknowledged and the slave RUNNING since, without its Data: lost."""
-        return self.outputs_acked and self.state is _RUNNING
+        """The step's STC_send_outputs taken and the slave RUNNING since, without its Data: lost."""
+        return self.outputs_answered and self.step_answered and self.state is _RUNNING
+
+    def resend_unanswered(self, t_s: float) -> int:
+        """The step's requests without any answer, sent again with their seqs: a slave that got one answers it
+        again (cosim serve, from its kept responses) or refuses the seq it has taken (DCPLib); one it lost it
+        executes now. The number sent."""
+        sent = 0
+        if not self.step_answered:
+            self.send(self.do_step, "STC_do_step", t_s)
+            sent += 1
+        if self.outputs_seq is not None and not self.outputs_answered:
+            self.send(self.send_outputs, "STC_send_outputs", t_s)
+            sent += 1
+        self.retransmissions += sent
+        return sent
 
     def ask_state(self, until: float, name: str, t_s: float | None) -> State | None:
         """INF_state sent once; the state it tells by ``until`` (perf_counter), None if no answer came."""
@@ -280,6 +334,8 @@ class DcpSession:
         while self._response is None and self.pump(until, name, t_s):
             pass
         response, self._response, self._pending_seq = self._response, None, -1
+        if _sequence_refused(response):
+            self._next_seq = response.exp_seq  # the numbering a strict slave expects, from the next request on
         if not isinstance(response, pdu.StateAck):
             return None
         self.state = response.state
@@ -338,7 +394,7 @@ class DcpSession:
             _, seq, data_id = DATA_HEADER.unpack_from(buffer)
             self._on_data(seq, data_id, size)
         elif kind == _ACK and size == _ACK_PDU.size:
-            self._on_response(_ACK_PDU.unpack_from(buffer)[2], _ACKED)
+            self._on_response(_ACK_PDU.unpack_from(buffer)[1], _ACKED)
         elif kind == _NTF and size == 3 and buffer[2] < len(_STATES):
             self.state = _STATES[buffer[2]]
         else:
@@ -360,18 +416,58 @@ class DcpSession:
     def _on_response(self, resp_seq: int, response) -> None:
         if resp_seq == self._pending_seq:
             self._response = response
+        elif resp_seq == self.step_seq:
+            self._on_step_response(response)
         elif resp_seq == self.outputs_seq:
             self._on_outputs_response(response)
-        elif resp_seq == self.step_seq and isinstance(response, pdu.Nack):
-            self.refusal = ("STC_do_step", response.error_code)
         # else: the answer to an earlier copy of a request already answered
 
+    def _on_step_response(self, response) -> None:
+        if self.step_answered:
+            return
+        if response is _ACKED or (_sequence_refused(response) and seq_after(self.step_seq, response.exp_seq) >= 1):
+            self.step_answered = True  # acknowledged, or (a strict slave's refused copy) taken before
+        elif _sequence_refused(response):  # it expects an earlier seq: the step request takes that one
+            self.send(self.renumbered_step(response.exp_seq), "STC_do_step", None)
+        elif isinstance(response, pdu.Nack):
+            self.refusal = ("STC_do_step", response.error_code)
+
+    def renumbered_step(self, seq: int):
+        self.step_seq = seq
+        _SEQ.pack_into(self.do_step, 1, seq)
+        self._next_seq = (seq + 1) & _SEQ_MASK
+        if self.outputs_seq is not None and not self.outputs_answered:
+            self.outputs_seq = None  # sent behind a do_step the slave had not taken: sent again when COMPUTED
+        return self.do_step
+
     def _on_outputs_response(self, response) -> None:
-        if response is _ACKED:
-            if not self.outputs_acked:
+        if self.outputs_answered:
+            return
+        if response is _ACKED or (_sequence_refused(response) and seq_after(self.outputs_seq, response.exp_seq) >= 1):
+            self.outputs_answered = True
+            if not self.outputs_acked:  # the outputs follow, then RUNNING: an earlier RUNNING is the last step's
                 self.outputs_acked, self.state = True, State.SENDING_D
-        elif isinstance(response, pdu.Nack) and response.error_code != pdu.ErrorCode.PDU_NOT_ALLOWED_IN_THIS_STATE:
+        elif _sequence_refused(response):
+            if self.step_answered:  # it expects an earlier seq: this request takes that one
+                self.outputs_seq = response.exp_seq
+                _SEQ.pack_into(self.send_outputs, 1, self.outputs_seq)
+                self._next_seq = (self.outputs_seq + 1) & _SEQ_MASK
+                self.send(self.send_outputs, "STC_send_outputs", None)
+            else:  # the do_step ahead of it is missing there: sent again when the slave has COMPUTED
+                self.outputs_seq = None
+        elif isinstance(response, pdu.Nack) and response.error_code == pdu.ErrorCode.PDU_NOT_ALLOWED_IN_THIS_STATE:
+            self._on_outputs_nack()
+        elif isinstance(response, pdu.Nack):
             self.refusal = ("STC_send_outputs", response.error_code)
+
+    def _on_outputs_nack(self) -> None:
+        """STC_send_outputs refused in this state: it came before its STC_do_step (lost or late), or, with the
+        do_step acknowledged before, the slave computes on its own thread (DCPLib's slaves do) and was not
+        COMPUTED yet: from then on the session waits for COMPUTED before asking for the outputs."""
+        self.outputs_seq = None
+        if self.step_answered and self.pipelined:
+            self.pipelined = False
+            LOG.info("%s computes on its own thread: STC_send_outputs now waits for COMPUTED", self.describe)
 
     def _on_data(self, seq: int, data_id: int, size: int) -> None:
         if data_id != OUTPUTS_DATA_ID or size != self.output_size:
@@ -385,6 +481,10 @@ class DcpSession:
 
     def close(self) -> None:
         self.sock.close()
+
+
+def _sequence_refused(response) -> bool:
+    return isinstance(response, pdu.Nack) and response.error_code == pdu.ErrorCode.INVALID_SEQUENCE_ID
 
 
 def _when(t_s: float | None) -> str:
@@ -429,10 +529,17 @@ class DcpSlave(ContactSlave):
         config = self.config
         self.session = DcpSession(config.host, config.port, config.timeout_s, config.retry_interval_s,
                                   self.describe, 8 * len(self._real_outputs))
-        uuid = _slave_uuid(config.description.uuid)
-        op_mode = OpMode[config.op_mode]
-        self.session.transition(lambda seq: pdu.encode(pdu.Register(seq, SLAVE_ID, State.ALIVE, uuid, op_mode)),
-                                "STC_register", None, State.CONFIGURATION)
+        self._probe(self.session)
+
+    def _probe(self, session: DcpSession) -> None:
+        """INF_state at set-up: a slave that is not there, or is registered to another master, is found before the
+        run starts. The registration itself waits for the first step, right before the configuration: a slave
+        may drop a registration whose master stays silent (cosim serve does after its registration timeout)."""
+        response = session.request(lambda seq: pdu.encode(pdu.InfState(seq, SLAVE_ID)), "INF_state", None)
+        if isinstance(response, pdu.StateAck) and response.state != State.ALIVE:
+            session.broken = True  # not ours to stop
+            raise SlaveUnavailable(f"{self.describe}: the slave is in {response.state.name}, not ALIVE, during "
+                                   f"set-up (registered to another master, or still running)")
 
     def _check_wheel(self, wheel) -> None:
         """The served wheel's geometry (informative parameters of a ``cosim serve`` slave) must be this one's."""
@@ -495,6 +602,9 @@ class DcpSlave(ContactSlave):
             numerator, denominator, steps = time_resolution(step_s, config.description.time_resolutions)
         except ValueError as exc:
             raise SimulationError(f"{self.describe}: {exc}") from None
+        uuid, op_mode = _slave_uuid(config.description.uuid), OpMode[config.op_mode]
+        session.transition(lambda seq: pdu.encode(pdu.Register(seq, SLAVE_ID, State.ALIVE, uuid, op_mode)),
+                           "STC_register", t_s, State.CONFIGURATION)
         for make, name in self._configuration(numerator, denominator, steps):
             session.request(make, name, t_s)
         session.transition(lambda seq: pdu.encode(pdu.Prepare(seq, SLAVE_ID, State.CONFIGURATION)), "STC_prepare",
@@ -505,8 +615,8 @@ class DcpSlave(ContactSlave):
                            State.SYNCHRONIZING, State.SYNCHRONIZED)
         session.transition(lambda seq: pdu.encode(pdu.Run(seq, SLAVE_ID, State.SYNCHRONIZED, 0)), "STC_run", t_s,
                            State.RUNNING)
-        self._do_step = bytearray(pdu.encode(pdu.DoStep(0, SLAVE_ID, State.RUNNING, steps)))
-        self._send_outputs = bytearray(pdu.encode(pdu.SendOutputs(0, SLAVE_ID, State.COMPUTED)))
+        session.do_step = bytearray(pdu.encode(pdu.DoStep(0, SLAVE_ID, State.RUNNING, steps)))
+        session.send_outputs = bytearray(pdu.encode(pdu.SendOutputs(0, SLAVE_ID, State.COMPUTED)))
         self.running = True
         self._last_output_at = perf_counter()
 
@@ -515,7 +625,9 @@ class DcpSlave(ContactSlave):
         mapping, description = self.config.mapping, self.config.description
         refs = {v.name: v.value_reference for v in description.variables}
         (local_ip, local_port), (host, port) = self.session.local, self.session.address
-        requests = [(lambda seq: pdu.TimeRes(seq, SLAVE_ID, numerator, denominator), "CFG_time_res")]
+        requests = [(lambda seq, d=data_id: pdu.ConfigScope(seq, SLAVE_ID, d, pdu.Scope.RUN_NON_REAL_TIME),
+                     "CFG_scope") for data_id in (INPUTS_DATA_ID, OUTPUTS_DATA_ID)]  # a DCPLib slave needs both
+        requests += [(lambda seq: pdu.TimeRes(seq, SLAVE_ID, numerator, denominator), "CFG_time_res")]
         requests += [(lambda seq, d=data_id: pdu.Steps(seq, SLAVE_ID, d, steps), "CFG_steps")
                      for data_id in (INPUTS_DATA_ID, OUTPUTS_DATA_ID)]
         requests += [(lambda seq, k=k, vr=refs[name]: pdu.ConfigInput(seq, SLAVE_ID, INPUTS_DATA_ID, k, vr,
@@ -570,17 +682,12 @@ class DcpSlave(ContactSlave):
             self._step_remote(session, t_s)
 
     def _step_remote(self, session: DcpSession, t_s: float) -> None:
-        """STC_do_step and STC_send_outputs right behind the inputs: nothing waits in between (the slave is
-        RUNNING: the last step ended with its outputs, or with RUNNING told after they were lost)."""
-        seq, outputs_seq = session.next_seq(), session.next_seq()
-        _SEQ.pack_into(self._do_step, 1, seq)
-        _SEQ.pack_into(self._send_outputs, 1, outputs_seq)
-        session.begin_step(seq, outputs_seq)
+        """STC_do_step right behind the inputs (the slave is RUNNING: the last step ended with its outputs, or
+        with RUNNING told after they were lost), STC_send_outputs behind it while the slave takes that."""
         self._step_open = True
         self._retry_at = self._sent_at + self.config.retry_interval_s
         self._give_up_at = self._sent_at + self.config.timeout_s
-        session.send(self._do_step, "STC_do_step", t_s)
-        session.send(self._send_outputs, "STC_send_outputs", t_s)
+        session.send_step(t_s)
 
     def _settle_open_step(self, session: DcpSession) -> None:
         """The last step missed its deadline (its outputs held, counted): settled before the next one is sent,
@@ -606,13 +713,16 @@ class DcpSlave(ContactSlave):
 
     def _receive_nrt(self, session: DcpSession, deadline_s: float, t_s: float) -> bool:
         """One datagram at a time until this step's outputs come or are known lost, or ``deadline_s`` (the step
-        stays open); a recovery round every retry interval without them."""
+        stays open); STC_send_outputs sent when the slave has COMPUTED and none is on its way; a recovery round
+        every retry interval without the outputs."""
         if not self._step_open:  # already taken or known lost: nothing newer comes for this step
             return False
         while not session.fresh and not session.outputs_gone():
             if session.pump(min(deadline_s, self._retry_at), "STC_do_step", t_s):
                 if session.refusal is not None:
                     raise session.refused(t_s)
+                if session.outputs_due():
+                    session.request_outputs(t_s)
             elif perf_counter() >= self._retry_at:
                 self._recover(session, t_s)
             elif perf_counter() >= deadline_s:
@@ -622,27 +732,27 @@ class DcpSlave(ContactSlave):
         return session.fresh
 
     def _recover(self, session: DcpSession, t_s: float) -> None:
-        """No outputs within a retry interval: INF_state, and what the slave has not executed re-sent with the
-        same seqs (what it did execute it only acknowledges again)."""
+        """No outputs within a retry interval: the step's unanswered requests sent again; with every request
+        answered, INF_state says where the slave is: COMPUTED (the send_outputs came too early or was refused)
+        asks for the outputs again, RUNNING after the send_outputs means they were lost (held, counted)."""
         now = perf_counter()
         if now >= self._give_up_at:
             session.broken = True
             raise SlaveUnavailable(f"{self.describe}: no answer to STC_do_step within {self.config.timeout_s:g} s "
                                    f"at t={t_s:.6g} s")
         self._retry_at = min(now + self.config.retry_interval_s, self._give_up_at)
+        if session.resend_unanswered(t_s):
+            return
         state = session.ask_state(self._retry_at, "STC_do_step", t_s)
         if session.refusal is not None:
             raise session.refused(t_s)
-        if state is None or session.fresh or session.outputs_gone():
+        if state is None or session.fresh:
             return
-        if state is _RUNNING:  # the do_step lost, or the send_outputs ahead of it (NACKed) and its ACK lost
-            session.send(self._do_step, "STC_do_step", t_s)
-            session.send(self._send_outputs, "STC_send_outputs", t_s)
-            session.retransmissions += 2
-        elif state is _COMPUTED:  # the send_outputs lost or NACKed (it came before its do_step)
-            session.send(self._send_outputs, "STC_send_outputs", t_s)
-            session.retransmissions += 1
-        else:
+        if state is _COMPUTED and session.outputs_due():
+            session.request_outputs(t_s)
+        elif state is _RUNNING and session.outputs_answered:
+            session.outputs_acked = True  # RUNNING is current: gone
+        elif state not in (_RUNNING, State.COMPUTING, _COMPUTED, State.SENDING_D):
             session.broken = True
             raise SlaveUnavailable(f"{self.describe}: the slave is in {state.name} after STC_do_step at t={t_s:.6g} s")
 

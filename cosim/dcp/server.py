@@ -64,7 +64,9 @@ _STATE_END, _PLANE = 19, slice(19, len(INPUTS))  # time_s, then the wheel state 
 # what every received datagram ends as (they add up to `datagrams`), then the other figures
 OUTCOMES = ("forbidden", "oversized", "malformed", "unexpected", "foreign", "requests", "retransmissions",
             "data_in", "duplicated", "reordered")
-COUNTERS = ("datagrams", *OUTCOMES, "nacks", "lost", "missing_inputs", "data_out", "late_slots", "slave_errors")
+COUNTERS = ("datagrams", *OUTCOMES, "nacks", "lost", "missing_inputs", "data_out", "late_slots", "slave_errors",
+            "dropped_registrations")
+REGISTRATION_TIMEOUT_S = 5.0  # a registered master silent this long while the slave waits for it is dropped
 
 _ANSWERS_KEPT = 8  # acknowledged requests whose responses are kept for retransmissions (a pipelined step: 2)
 _NACK = PduType.RSP_NACK
@@ -73,10 +75,14 @@ _DATA_STATES = frozenset((State.CONFIGURED, State.INITIALIZED, State.SYNCHRONIZI
 _STOPPABLE = frozenset((State.PREPARED, State.CONFIGURED, State.INITIALIZED, State.SYNCHRONIZED, State.RUNNING,
                         State.COMPUTED))
 _CONFIGURATION = frozenset((State.CONFIGURATION,))
+# the states in which the slave waits for its master's next request (not stepping for it: in NRT a master may
+# compute its own step for long, in SRT it may only listen), where a silent master's registration times out
+_WAITING_FOR_MASTER = frozenset((State.CONFIGURATION, State.PREPARED, State.CONFIGURED, State.INITIALIZED,
+                                 State.STOPPED, State.ERROR_RESOLVED))
 _NTF = {state: dcp.encode(dcp.StateChanged(SLAVE_ID, state)) for state in State}
 # the two requests of every NRT step, read without a dataclass (the layouts of cosim.dcp.pdu; the session tests
 # send them encoded by it), and the ACK they get
-_DO_STEP, _SEND_OUTPUTS, _ACK = struct.Struct("<BHBBI"), struct.Struct("<BHBB"), struct.Struct("<BBH")
+_DO_STEP, _SEND_OUTPUTS, _ACK = struct.Struct("<BHBBI"), struct.Struct("<BHBB"), struct.Struct("<BHB")
 
 
 class _StepRequest:
@@ -110,7 +116,7 @@ class DcpSlaveServer:
     """
 
     def __init__(self, slave, wheel, soil, description, host: str = "127.0.0.1", port: int = 0,
-                 op_mode: str = "NRT", allow=None):
+                 op_mode: str = "NRT", allow=None, registration_timeout_s: float = REGISTRATION_TIMEOUT_S):
         self._spare, self._new_slave = _first_and_factory(slave)
         self.info = self._spare.info
         _refuse_terrain_window(self.info)
@@ -119,6 +125,10 @@ class DcpSlaveServer:
         self._allowed = _address_filter(host, allow)
         self._uuid = uuid.UUID(description.uuid).bytes
         self._input_index_of, self._output_index_of = _variable_indices(description, self.info)
+        self._start_inputs = _start_inputs(description, self._input_index_of)
+        if not registration_timeout_s > 0.0:
+            raise ConfigError("registration_timeout_s", f"must be > 0 s, got {registration_timeout_s!r}")
+        self.registration_timeout_s = registration_timeout_s
         self._max_pdu_bytes = min(description.max_pdu_size or dcp.MAX_DATAGRAM_BYTES, dcp.MAX_DATAGRAM_BYTES)
         self.sock = _bound_socket(host, port)
         self.host, self.port = self.sock.getsockname()
@@ -131,6 +141,7 @@ class DcpSlaveServer:
         self._handlers = self._handler_table()
         self._do_step_request, self._send_outputs_request = _DoStep(), _SendOutputs()
         self._master = self._slave = self._clock = None
+        self._heard_at = 0.0  # perf_counter of the registered master's last datagram
         self._answered, self._answers = None, {}  # the address the kept responses went to; seq -> response
         self.state = State.ALIVE
         self._clear_configuration()
@@ -153,14 +164,38 @@ class DcpSlaveServer:
                 self._real_time_step()
                 return True
             timeout_s = wait_s if timeout_s is None else min(timeout_s, wait_s)
+        if self._master is not None and self.state in _WAITING_FOR_MASTER:
+            silent_s = time.perf_counter() - self._heard_at
+            if silent_s >= self.registration_timeout_s:
+                self._drop_registration(silent_s)
+                return True
+            wait_s = self.registration_timeout_s - silent_s
+            timeout_s = wait_s if timeout_s is None else min(timeout_s, wait_s)
         if not select.select((self.sock,), (), (), timeout_s)[0]:
             return False
         try:
             size, address = self.sock.recvfrom_into(self._buffer)
-        except (BlockingIOError, ConnectionError):  # woken for nothing; an ICMP error of an earlier send
+        except BlockingIOError:  # woken for nothing
             return False
+        except ConnectionError:  # an ICMP error of an earlier send: in SRT, the master is gone
+            if self._clock is not None:
+                self._drop_registration(time.perf_counter() - self._heard_at, "its port is unreachable")
+            return False
+        if address == self._master:
+            self._heard_at = time.perf_counter()
         self._receive(size, address)
         return True
+
+    def _drop_registration(self, silent_s: float, why: str = "") -> None:
+        """The registered master is gone: back to ALIVE, ready for the next one (logged, counted)."""
+        host, port = self._master
+        log.warning("master %s:%d %s in %s: registration dropped", host, port,
+                    why or f"silent for {silent_s:.3g} s", self.state.name)
+        self.counters["dropped_registrations"] += 1
+        self._end_slave()
+        self._master, self.state, self._clock = None, State.ALIVE, None
+        self._answered, self._answers = None, {}
+        self._clear_configuration()
 
     def close(self) -> None:
         """Stop serving, end a live slave, close the socket (call once serve_forever has returned)."""
@@ -232,16 +267,25 @@ class DcpSlaveServer:
         elif address == self._answered and request.seq in self._answers:
             self.counters["retransmissions"] += 1
             self.sock.sendto(self._answers[request.seq], address)
-        elif self._master is not None and address != self._master:
+        elif self._master is not None and address != self._master and not self._gives_way(request):
             self.counters["foreign"] += 1
             self._send_nack(request.seq, ErrorCode.PDU_NOT_ALLOWED_IN_THIS_STATE, address)
         else:
             self.counters["requests"] += 1
             self._execute(request, entry, address)
 
+    def _gives_way(self, request) -> bool:
+        """Another master's STC_register takes the slave when the registered one has been silent for the
+        registration timeout (in any state: a master that died while stepping is dropped this way)."""
+        silent_s = time.perf_counter() - self._heard_at
+        if type(request) is not dcp.Register or silent_s < self.registration_timeout_s:
+            return False
+        self._drop_registration(silent_s)
+        return True
+
     def _execute(self, request, entry, address) -> None:
         handler, allowed = entry
-        then = None
+        then, before = None, self.state
         if allowed is not None and self.state not in allowed:
             response = self._nack(request.seq, ErrorCode.PDU_NOT_ALLOWED_IN_THIS_STATE)
         elif getattr(request, "state", self.state) != self.state:
@@ -254,6 +298,8 @@ class DcpSlaveServer:
         if response[0] != _NACK and (address == self._master or self._master is None):  # deregister: its last
             self._keep_answer(address, request.seq, response)
         self.sock.sendto(response, address)
+        if self.state != before and response[0] != _NACK:  # announced behind the response, as DCPLib does
+            self.sock.sendto(_NTF[self.state], address)
         if then is not None:
             then()
 
@@ -283,7 +329,7 @@ class DcpSlaveServer:
 
     @staticmethod
     def _ack(request) -> bytes:
-        return _ACK.pack(PduType.RSP_ACK, SLAVE_ID, request.seq)
+        return _ACK.pack(PduType.RSP_ACK, request.seq, SLAVE_ID)
 
     def _enter(self, state: State) -> None:
         """A transition the slave makes itself: notified to the master."""
@@ -327,6 +373,7 @@ class DcpSlaveServer:
         if request.major != 1:
             raise _Refused(ErrorCode.INVALID_MAJOR_VERSION)
         self._master, self.state, self._error = address, State.CONFIGURATION, ErrorCode.NONE
+        self._heard_at = time.perf_counter()
         self._clear_configuration()
         log.info("master %s:%d registered", *address)
         return self._ack(request), None
@@ -471,8 +518,7 @@ class DcpSlaveServer:
             raise _Refused(ErrorCode.INCOMPLETE_CONFIG_GAP_OUTPUT_POS)
         if self._outputs_at and self._output_id not in self._steps_of:
             raise _Refused(ErrorCode.INCOMPLETE_CONFIG_STEPS)
-        needed = range(1, _STATE_END if self.info.terrain == NO_TERRAIN else len(INPUTS))
-        if not set(needed) <= set(self._inputs_at.values()) or (self.op_mode == dcp.OpMode.SRT and not self._outputs_at):
+        if self.op_mode == dcp.OpMode.SRT and not self._outputs_at:
             raise _Refused(ErrorCode.INCOMPLETE_CONFIGURATION)
         if max(len(self._inputs_at), len(self._outputs_at)) * 8 + dcp.DATA_HEADER.size > self._max_pdu_bytes:
             raise _Refused(ErrorCode.NOT_SUPPORTED_PDU_SIZE)
@@ -493,6 +539,10 @@ class DcpSlaveServer:
         """PREPARING: the positions of the Data payloads and their buffers, made once for the session."""
         positions = self._inputs_at
         self._input_index = np.array([positions[pos] for pos in range(len(positions))], dtype=np.intp)
+        needed = range(1, _STATE_END if self.info.terrain == NO_TERRAIN else len(INPUTS))
+        unset = [INPUTS[i] for i in needed if i not in positions.values()]
+        if unset:
+            log.info("inputs not configured keep their start values: %s", ", ".join(unset))
         self._input_bytes = dcp.DATA_HEADER.size + 8 * len(positions)
         self._input_payload = np.frombuffer(self._buffer, "<f8", len(positions), dcp.DATA_HEADER.size)
         self._time_mapped = 0 in self._input_index
@@ -509,6 +559,7 @@ class DcpSlaveServer:
         self._slave = self._spare or self._new_slave()
         self._spare = None
         self._output_seq, self._fresh_input = 0, False
+        self._inputs[:] = self._start_inputs
         self._input_sequence = dcp.DataSequence(self.counters)  # the session's master numbers its inputs from 0
         self._ticks, self._error = 0, ErrorCode.NONE
         if self._slave_call("setup", self.wheel, self.soil):
@@ -616,6 +667,18 @@ class _SlotClock:
 
 
 # -- construction checks --------------------------------------------------------------------------------------
+def _start_inputs(description, input_index_of) -> np.ndarray:
+    """The server's input array at the description's start values (an input the master does not configure
+    keeps its start; DCP's rule); the rotation is the identity where the description gives none."""
+    values = np.zeros(len(INPUTS))
+    values[4:13] = np.eye(3).reshape(9)
+    for variable in description.variables:
+        index = input_index_of.get(variable.value_reference)
+        if index is not None and variable.start is not None:
+            values[index] = variable.start
+    return values
+
+
 def _first_and_factory(slave):
     """The first session's slave and how to make the next ones."""
     if isinstance(slave, ContactSlave):

@@ -33,7 +33,7 @@
     </Variable>
     <Variable name="position_z_m" valueReference="4">
       <Input>
-        <Float64 unit="m" start="0.0" />
+        <Float64 unit="m" start="0.125" />
       </Input>
     </Variable>
     <Variable name="rotation_11" valueReference="5">
