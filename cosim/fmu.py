@@ -193,7 +193,9 @@ class FmuSlave(ContactSlave):
         self.unzipped = None
         self.time_s = 0.0
         self.key = next(_INSTANCE_KEYS)
-        self.failure_reason = None  # the FMU's last error message
+        self.call_errors: list[str] = []  # the FMU's error-level messages during the current call
+        self.label = f"FMU {self.name}"  # the slave proxy's name for it
+        self.force_sign_key = config.force_sign_key  # named by the proxy if the force pulls the wheel into the ground
         self.initialised = False  # only an initialised instance that never failed may be terminated
 
     # -- lifecycle ---------------------------------------------------------------------------------
@@ -206,6 +208,7 @@ class FmuSlave(ContactSlave):
         self.description = description
         self.fmi2 = description.fmiVersion.startswith("2")
         _INSTANCES[self.key] = self
+        self.call_errors.clear()
         with working_directory_kept():
             self.unzipped = extract(self.config.path)
         common = dict(guid=description.guid, unzipDirectory=self.unzipped,
@@ -290,7 +293,7 @@ class FmuSlave(ContactSlave):
         addLoggerProxy(byref(callbacks))
         self._callbacks = callbacks  # kept alive while the FMU may call it
         self.fmu = FMU2Slave(**common)
-        self.phase = "fmi2Instantiate"
+        self._call("fmi2Instantiate")
         self.fmu.instantiate(callbacks=callbacks, loggingOn=LOG.isEnabledFor(logging.DEBUG))
         self._set = self.fmu.setReal  # set-up only (parameters)
         self._call_names = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal", "fmi2GetBoolean")
@@ -299,7 +302,7 @@ class FmuSlave(ContactSlave):
         from fmpy.fmi3 import FMU3Slave
 
         self.fmu = FMU3Slave(**common)
-        self.phase = "fmi3InstantiateCoSimulation"
+        self._call("fmi3InstantiateCoSimulation")
         # fmpy makes one FMI 3.0 callback per instance (no proxy): a bound method names this instance
         self.fmu.instantiate(logMessage=self._log_fmi3, loggingOn=LOG.isEnabledFor(logging.DEBUG))
         self._set = self.fmu.setFloat64  # set-up only (parameters)
@@ -328,36 +331,49 @@ class FmuSlave(ContactSlave):
     def _log_fmi3(self, environment, status, category, message):
         self.log_message(status, category, message)
 
+    @property
+    def failure_reason(self) -> str | None:
+        """The FMU's error-level messages of the current call, in order (None: it gave none)."""
+        return "; ".join(dict.fromkeys(self.call_errors)) or None
+
     def log_message(self, status, category, message):
-        """An FMU log message into the run's log, at the level of its status, under this wheel."""
-        text = _text(message)
+        """An FMU log message into the run's log, at the level of its status, under this wheel; error-level ones
+        kept for the error line of a failing call. A warning reaches stderr once per distinct message (the
+        ``once`` key; the time in the log line differs)."""
+        text, category = _text(message), _text(category)
         if status >= _DISCARD:
-            self.failure_reason = text
+            self.call_errors.append(text)
         LOG.log(_LOG_LEVELS.get(status, logging.INFO), "FMU %s (wheel %s) [%s] t=%.6g s: %s", self.name,
-                self.wheel.wheel_id, _text(category), self.time_s, text)
+                self.wheel.wheel_id, category, self.time_s, text,
+                extra={"once": ("fmu", self.name, self.wheel.wheel_id, category, text)})
 
     def start(self, t0_s):
         self.time_s = t0_s
         try:
             if self.parameter_refs:
-                self.phase = self._call_names[0]
+                self._call(self._call_names[0])
                 self._set(self.parameter_refs, self.parameter_values)
             if self.fmi2:
-                self.phase = "fmi2SetupExperiment"
+                self._call("fmi2SetupExperiment")
                 self.fmu.setupExperiment(startTime=t0_s)
-                self.phase = "fmi2EnterInitializationMode"
+                self._call("fmi2EnterInitializationMode")
                 self.fmu.enterInitializationMode()
-                self.phase = "fmi2ExitInitializationMode"
+                self._call("fmi2ExitInitializationMode")
                 self.fmu.exitInitializationMode()
             else:
-                self.phase = "fmi3EnterInitializationMode"
+                self._call("fmi3EnterInitializationMode")
                 self.fmu.enterInitializationMode(startTime=t0_s)
-                self.phase = "fmi3ExitInitializationMode"
+                self._call("fmi3ExitInitializationMode")
                 self.fmu.exitInitializationMode()
         except Exception as exc:
             raise SimulationError(f"FMU {self.name} of wheel {self.wheel.wheel_id!r}: initialisation failed in "
                                   f"{self.phase} at t={t0_s:.6g} s: {self.failure_reason or exc}") from None
         self.initialised = True
+
+    def _call(self, name: str) -> None:
+        """The FMI call ``name`` about to be made: what a failure names, its error messages only."""
+        self.phase = name
+        self.call_errors.clear()
 
     def end(self):
         if self.fmu is not None and self.initialised:
@@ -397,6 +413,8 @@ class FmuSlave(ContactSlave):
                 getattr(state, vector).dot(state.rotation, target)  # rotation.T @ vector bit for bit, faster
             if self._send is not None:
                 self._send()
+            if self.call_errors:  # an earlier call's, which did not fail
+                self.call_errors.clear()
             self._exchange(t_s, step.step_s)
             if self._receive is not None:
                 self._receive()
@@ -551,7 +569,9 @@ _VARIABLE_COLUMNS = ("name", "causality", "variability", "type", "unit", "start"
 
 
 def describe_fmu(path) -> str:
-    """What an FMU offers: FMI version, model, GUID/instantiationToken, interfaces and a variable table."""
+    """What an FMU offers: FMI version, model, GUID/instantiationToken, its interfaces (co-simulation, Model Exchange
+    and, in FMI 3.0, Scheduled Execution; what a contact slave needs) and a variable table (arrays with their
+    shape, element references 1-based, row-major)."""
     from fmpy import supported_platforms
 
     path = Path(path)
@@ -563,6 +583,9 @@ def describe_fmu(path) -> str:
              f"  generated by: {description.generationTool or '-'}",
              f"  co-simulation: {_capabilities(description.coSimulation)}",
              f"  model exchange: {_capabilities(description.modelExchange)}",
+             *([f"  scheduled execution: {_capabilities(description.scheduledExecution)}"]
+               if description.fmiVersion.startswith("3") else []),
+             f"  contact slave: {'yes (co-simulation)' if description.coSimulation else 'no: it ' + _no_co_simulation(description)}",
              f"  platforms: {', '.join(supported_platforms(str(path))) or '-'}",
              f"  variables ({len(description.modelVariables)}):"]
     rows = [_VARIABLE_COLUMNS] + [_variable_row(v) for v in description.modelVariables]
@@ -581,8 +604,8 @@ def _capabilities(interface) -> str:
 
 
 def _variable_row(variable) -> tuple[str, ...]:
-    dimensions = getattr(variable, "dimensions", None)
-    kind = variable.type + (f"[{len(dimensions)}-dim array]" if dimensions else "")
+    shape = array_shape(variable)
+    kind = variable.type + (f"[{shape_text(shape).replace('x', ',')}]" if shape else "")
     unit = variable_unit(variable)
     return (variable.name, variable.causality or "-", variable.variability or "-", kind,
             unit if unit is not None else "-", "-" if variable.start is None else str(variable.start),

@@ -17,6 +17,11 @@ A slave outside the process MAY also offer two-phase stepping, ``send_step(StepI
 then, the slave keeps its last result): the proxy's ``begin_step`` / ``finish_step`` serve and check around
 them, so that a real-time run (cosim.realtime) steps the other wheels while the reply travels.
 
+A slave whose wrench passes through a sign convention of the user's (an FMU's ``outputs.force.sign``) names
+that YAML key in ``force_sign_key`` (and itself in ``label``): the proxy then watches the slave's first
+steps of contact (:class:`FirstContactWatch`) and stops the run if its normal force pulls the wheel into the
+ground, which a reversed sign does at once, long before the wheel sinks through the terrain.
+
 ``get_state`` / ``set_state`` exist only for slaves whose ``info.can_save_state`` is True (they can be
 rolled back, e.g. for iterative coupling); the others raise :class:`SlaveStateNotSupported`.
 """
@@ -58,6 +63,55 @@ def all_finite(values) -> bool:
 
 
 _VECTOR = (3,)
+# how many steps of contact FirstContactWatch judges; a reversed force shows from the first one
+FIRST_CONTACT_STEPS = 20
+_NO_FORCE_N = 1e-6  # a force this small (N) is no contact
+
+
+def pulls_into_ground(force, normal, velocity) -> bool:
+    """Whether a contact force pulls the wheel into the ground: its component along the contact plane's upward
+    unit ``normal`` is negative and more than half the force (a reversed push: its friction part is at most
+    mu times its normal part, so it points within atan(mu) of straight into the ground, less than 60 degrees
+    for mu below 1.7), while the wheel centre's ``velocity`` does not leave the ground (an approaching or
+    resting wheel compresses any contact, which pushes; only a spring-damper that is not clamped may pull
+    briefly as the wheel lifts off). The normal is the plane's, so on a slope a force that is upward in the
+    world but into the slope counts, and a correct one with a downward world z component does not."""
+    fx, fy, fz = force
+    nx, ny, nz = normal
+    magnitude = math.sqrt(fx * fx + fy * fy + fz * fz)
+    along = fx * nx + fy * ny + fz * nz
+    leaving = velocity[0] * nx + velocity[1] * ny + velocity[2] * nz > 0.0
+    return magnitude > _NO_FORCE_N and along < -0.5 * magnitude and not leaving
+
+
+class FirstContactWatch:
+    """The first FIRST_CONTACT_STEPS steps in which a slave's force is not zero, judged by pulls_into_ground
+    against the contact plane under the wheel (the proxy's, cosim.terrain.contact_plane); ``done`` after them."""
+
+    def __init__(self, proxy: "SlaveProxy", sign_key: str, label: str):
+        self.proxy, self.sign_key, self.label = proxy, sign_key, label
+        self.steps_left = FIRST_CONTACT_STEPS
+
+    @property
+    def done(self) -> bool:
+        return self.steps_left <= 0
+
+    def judge(self, result: StepResult, state: WheelState, t_s: float) -> None:
+        force = result.wrench.force_N.tolist()
+        if abs(force[0]) + abs(force[1]) + abs(force[2]) <= _NO_FORCE_N:
+            return
+        self.steps_left -= 1
+        normal = self.proxy._plane(state).values[3:6].tolist()
+        velocity = state.velocity_m_per_s.tolist()
+        if pulls_into_ground(force, normal, velocity):
+            along = sum(f * n for f, n in zip(force, normal))
+            rate = sum(v * n for v, n in zip(velocity, normal))
+            raise SimulationError(
+                f"{self.label} of wheel {self.proxy.wheel_id!r} at t={t_s:.6g} s: its normal force {along:.4g} N pulls "
+                f"the wheel into the ground (force [{', '.join(f'{f:.4g}' for f in force)}] N against the contact "
+                f"plane's upward normal [{', '.join(f'{n:.4g}' for n in normal)}], the wheel moving along it at "
+                f"{rate:.4g} m/s): the force's sign is probably reversed; check {self.sign_key} (cut: the slave "
+                f"reports the force the wheel exerts on it, as Modelica's frame_a.f; on_wheel: the force on the wheel)")
 
 
 def _serve_nothing(step, state) -> None:
@@ -129,6 +183,7 @@ class SlaveProxy:
         self._diagnostics_shape = (self._n_diagnostics,)
         self._layer_names = self.info.layer_names
         self._changeable = frozenset(self._layer_names) - {INITIAL_HEIGHT_LAYER}
+        self._watch: FirstContactWatch | None = None  # set at start for a slave with a force_sign_key
 
     def _require(self, call: str, *allowed: str) -> None:
         if self.phase not in allowed:
@@ -156,6 +211,9 @@ class SlaveProxy:
         self._require("start", _SET_UP)
         self.slave.start(t0_s)
         self._prepare_step(t0_s)
+        sign_key = getattr(self.slave, "force_sign_key", "")
+        self._watch = FirstContactWatch(self, sign_key, getattr(self.slave, "label", f"contact slave {self.kind!r}")) \
+            if sign_key else None
         self.phase = _STARTED
 
     def _prepare_step(self, t0_s: float) -> None:
@@ -183,9 +241,16 @@ class SlaveProxy:
         self._serve(step, state)
         result = self.slave.do_step(step)
         self._check(result, t_s)
+        if self._watch is not None:
+            self._watch_first_contact(result, state, t_s)
         if result.terrain_changes:
             self._stage(result.terrain_changes, step.window, t_s)
         return result
+
+    def _watch_first_contact(self, result: StepResult, state: WheelState, t_s: float) -> None:
+        self._watch.judge(result, state, t_s)
+        if self._watch.done:
+            self._watch = None
 
     def _served_input(self, call: str, t_s: float, step_s: float, state: WheelState) -> StepInput:
         """The StepInput of the step at t_s, its terrain served (``call`` names the step call in order errors)."""
@@ -200,6 +265,8 @@ class SlaveProxy:
         """The slave's result for the current StepInput checked, its terrain changes staged."""
         step = self._input
         self._check(result, step.t_s)
+        if self._watch is not None:
+            self._watch_first_contact(result, step.state, step.t_s)
         if result.terrain_changes:
             self._stage(result.terrain_changes, step.window, step.t_s)
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import logging
 import sys
 from pathlib import Path
 
@@ -49,10 +50,44 @@ def _value(value, scale: float, spec: str) -> str:
     return f"{scale * value:{spec}}" if value is not None else f"{'n/a':>{width}}"
 
 
+# the warnings this command printed on stderr: each once, however many places report it
+_PRINTED_WARNINGS: set = set()
+
+
 def _print_warnings(warnings) -> None:
     """The input's plausibility warnings (cosim_app.plausibility), one line each on stderr."""
     for warning in warnings:
-        print(f"warning: {warning}", file=sys.stderr)
+        _print_warning_once(warning, warning)
+
+
+def _print_warning_once(key, text: str) -> None:
+    if key not in _PRINTED_WARNINGS:
+        _PRINTED_WARNINGS.add(key)
+        print(f"warning: {text}", file=sys.stderr)
+
+
+class _WarningsToStderr(logging.Handler):
+    """Every warning a command's run logs (logger ``cosim``, which also writes run.log: run-time checks, FMU
+    warnings, fallbacks, deadline misses) on stderr as well, once: by the record's ``once`` key where it has one
+    (an FMU's message, whose log line carries the time), else by its text; the input's warnings, printed before
+    the run and logged into run.log during it, are not printed again."""
+
+    def __init__(self):
+        super().__init__(logging.WARNING)
+
+    def emit(self, record: logging.LogRecord) -> None:
+        text = record.getMessage()
+        _print_warning_once(getattr(record, "once", text), text)
+
+
+@contextlib.contextmanager
+def _warnings_on_stderr():
+    log, handler = logging.getLogger("cosim"), _WarningsToStderr()
+    log.addHandler(handler)
+    try:
+        yield
+    finally:
+        log.removeHandler(handler)
 
 
 def _report(source, exc: CosimError, out_dir=None) -> int:
@@ -484,13 +519,15 @@ COMMANDS = {"run": _run, "validate": _validate, "plot": _plot, "rig": _rig, "val
 
 # the commands that run simulations: SIGINT/SIGTERM stop them at the next step (cosim.interrupt)
 STOPPABLE = ("run", "rig", "validation", "experiment", "sweep")
+# the commands whose runs' warnings (run.log) also reach stderr; a sweep's cases report in their own folders
+WARNING_ON_STDERR = ("run", "rig", "validation", "experiment")
 
 
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     if args.command not in STOPPABLE:
         return COMMANDS[args.command](args)
-    with stop_on_signals():
+    with stop_on_signals(), (_warnings_on_stderr() if args.command in WARNING_ON_STDERR else contextlib.nullcontext()):
         try:
             code = COMMANDS[args.command](args)
         except (KeyboardInterrupt, Exception) as exc:

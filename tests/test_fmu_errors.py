@@ -245,14 +245,14 @@ def test_fmu_status_sets_the_log_level(caplog):
     from cosim.contract import WheelSpec
 
     slave = FmuSlave.__new__(FmuSlave)
-    slave.name, slave.time_s, slave.failure_reason = "x.fmu", 0.5, None
+    slave.name, slave.time_s, slave.call_errors = "x.fmu", 0.5, []
     slave.wheel = WheelSpec("rear", 0.125, 0.125, 2.0, 12, 0.01, 25.0, 1.62)
     with caplog.at_level(logging.DEBUG, logger="cosim.fmu"):
         for status in range(5):  # OK, Warning, Discard, Error, Fatal
             slave.log_message(status, b"logStatus", f"status {status}".encode())
     assert [r.levelno for r in caplog.records] == [logging.INFO, logging.WARNING] + [logging.ERROR] * 3
     assert "FMU x.fmu (wheel rear) [logStatus] t=0.5 s: status 1" in caplog.records[1].getMessage()
-    assert slave.failure_reason == "status 4"  # a warning is no failure reason
+    assert slave.failure_reason == "status 2; status 3; status 4"  # the error-level ones, in order; a warning is none
 
 
 # -- building, `cosim info`, export ---------------------------------------------------------------------
