@@ -226,7 +226,7 @@ def _read_slot(parent, quantity, variables, causality, optional):
     ``frame``, ``form`` (rotation) or ``sign`` (force, torque)."""
     raw, where = parent.raw(quantity), parent.key_path(quantity)
     placeholder = NOT_SENT if causality == "input" else ZERO
-    if isinstance(raw, str) and raw == placeholder and placeholder not in variables.by_name:
+    if isinstance(raw, str) and raw in PLACEHOLDERS and raw not in variables.by_name:
         _check_optional(variables, where, raw, placeholder, optional)
         if quantity == "force":
             raise ConfigError(where, "a contact without a force carries nothing; map the force's components (or "

@@ -73,9 +73,11 @@ class _WarningsToStderr(logging.Handler):
     the run and logged into run.log during it, are not printed again."""
 
     def __init__(self):
-        super().__init__(logging.WARNING)
+        super().__init__(logging.WARNING)  # and only that level: see emit
 
     def emit(self, record: logging.LogRecord) -> None:
+        if record.levelno != logging.WARNING:  # errors end the run and are its error line
+            return
         text = record.getMessage()
         _print_warning_once(getattr(record, "once", text), text)
 

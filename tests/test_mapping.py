@@ -1,4 +1,5 @@
-"""cosim.mapping on its own: the new optional inputs (time, terrain_rim_points) and the mapping's layout helpers.
+"""cosim.mapping on its own: the optional inputs (time, terrain_rim_points), the pitch form, DCP slaves mapping
+every slot, and the layout helpers.
 
 The FMU side of the same code is tested through real FMUs in test_fmu.py / test_fmu_errors.py.
 """
@@ -58,3 +59,29 @@ def test_time_in_another_unit_is_refused():
 def test_time_needs_one_name():
     with pytest.raises(ConfigError, match=r"^contact\.inputs\.time: expected 1 DCP slave variable name\(s\)"):
         mapped({"time": ["clock", "contacts"]})
+
+
+@pytest.mark.parametrize("inputs, where", [({"angular_velocity": "none"}, "contact.inputs.angular_velocity"),
+                                           ({"velocity": ["vx", "none", "vz"]}, "contact.inputs.velocity[1]")])
+def test_dcp_slaves_map_every_slot(inputs, where):
+    with pytest.raises(ConfigError) as info:
+        mapped(inputs)
+    assert str(info.value) == f"{where}: 'none': a DCP slave maps every slot of the contract (none and zero are for " \
+                              f"FMU slaves)"
+
+
+def test_pitch_form_sends_the_angle_about_y():
+    """rotation form pitch: one input, atan2(R13 - R31, R11 + R33), the angle of a rotation about y."""
+    names = {**POSE, "rotation": {"form": "pitch", "variable": "r0"}}
+    section = _Section({"inputs": names, "outputs": OUTPUTS}, "contact")
+    units = {"r0": "rad"}
+    found = [v if v.name not in units else DcpVariable(v.name, v.value_reference, "input", "float64", "rad")
+             for v in variables()]
+    mapping = read_mapping(section, found, "rig", kind="DCP slave")
+    buffer = np.zeros(len(mapping.input_names()))
+    plan, _ = input_plan(mapping.inputs, buffer)
+    for angle in (0.4, -2.0, 3.0):
+        c, s = np.cos(angle), np.sin(angle)
+        write_inputs(buffer, plan, 0.0, np.zeros(3), np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]), np.zeros(3),
+                     np.zeros(3), np.zeros(8))
+        assert buffer[mapping.input_names().index("r0")] == pytest.approx(angle, abs=1e-15)

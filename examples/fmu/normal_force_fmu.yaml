@@ -33,7 +33,7 @@ rover:
       outputs:
         force: {frame: world, sign: on_wheel, variables: ["F[1]", "F[2]", "F[3]"]}   # the force on the wheel
         torque: zero
-      parameters: {radius: 0.125, stiffness: 2.0e5, damping: 500.0, prediction_steps: 1.0}
+      parameters: {radius: 0.125, stiffness: 200000.0, damping: 500.0, prediction_steps: 1.0}
       diagnostics: {sinkage_m: sinkage, wheel_load_N: wheel_load}
   wheels:
     - id: front

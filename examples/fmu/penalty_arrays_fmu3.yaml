@@ -32,7 +32,7 @@ rover:
         torque: {variable: frame_a.t, frame: wheel, sign: cut}
       parameters:
         radius: 0.125
-        stiffness: 2.0e5
+        stiffness: 200000.0
         damping: 500.0
         mu: 0.6
         v_reg: 0.02

@@ -31,7 +31,7 @@ rover:
         torque: {frame: world, sign: on_wheel, variables: [zero, My, zero]} # no roll or yaw torque
       parameters:
         radius: 0.125
-        stiffness: 2.0e5
+        stiffness: 200000.0
         damping: 500.0
         mu: 0.6
         v_reg: 0.02
