@@ -6,10 +6,13 @@ recorded outputs are named ``fmu.<name>``).
 
 Time semantics: inputs are the state at t_n; after ``doStep(t_n, h)`` the outputs are held over
 [t_n, t_n+1). Model Exchange FMUs are rejected (by choice: a contact model's stiff dynamics belong to its
-own solver; export it as co-simulation). Units declared in the modelDescription are checked against
-the contract's; each FMU variable fills one contract slot; array variables are refused. Errors name the
-FMU, the call or variable, the simulation time and the FMU's own last error message; the FMU's log goes
-to the ``cosim.fmu`` logger (the run's ``run.log``) at the level of its status, under its wheel.
+own solver; export it as co-simulation), and so are Scheduled Execution ones. Units declared in the
+modelDescription are checked against the contract's; each FMU variable (or FMI 3.0 array element) fills one
+contract slot; slots the YAML marks ``none`` / ``zero`` are left out (cosim.mapping). An FMI 3.0 array is
+exchanged whole under its one value reference: ``TransferLayout`` pairs the contract's buffer with the FMU's
+(the same buffer when every variable is a scalar in slot order). Errors name the FMU, the call or variable,
+the simulation time and the FMU's error-level messages of that call; the FMU's log goes to the
+``cosim.fmu`` logger (the run's ``run.log``) at the level of its status, under its wheel.
 
 Step cost (issue 11): everything is laid out at set-up; a step writes the inputs in place into a ctypes
 buffer (one compiled copy, plus ``vector.dot(rotation)`` for wheel-frame vectors), calls the FMU's C
