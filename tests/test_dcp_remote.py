@@ -110,7 +110,7 @@ def test_nrt_remote_front_wheel_gives_the_in_process_results_bit_for_bit(in_proc
 
 
 @contextmanager
-def cosim_serve(tmp_path, wheel):
+def cosim_serve(tmp_path, wheel, op_mode="NRT"):
     """``cosim serve`` in a subprocess on a free loopback port: the process and the description it wrote."""
     slave_yaml = tmp_path / "front_wheel.yaml"
     slave_yaml.write_text(json.dumps({  # JSON is YAML
@@ -118,7 +118,7 @@ def cosim_serve(tmp_path, wheel):
                   "grouser_count": wheel.grouser_count, "grouser_height_m": wheel.grouser_height_m,
                   "supported_mass_kg": wheel.supported_mass_kg},
         "gravity_m_per_s2": wheel.gravity_m_per_s2, "soil": {"preset": "paper_table1"},
-        "contact": {"type": "bekker"}}))
+        "contact": {"type": "bekker"}, "dcp": {"op_mode": op_mode}}))
     description = tmp_path / "front_wheel.xml"
     process = subprocess.Popen([sys.executable, "-m", "cosim_app.cli", "serve", str(slave_yaml), "--port", "0",
                                 "--description-out", str(description), "--quiet"],
