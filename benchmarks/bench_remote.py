@@ -12,6 +12,10 @@ description it writes) and, for comparison, by a DcpSlaveServer on a thread of t
      * UDP floor: one datagram of the Data(inputs) size sent and the same bytes echoed back by a bare Python
        echo process (socket.send + recv_into): the least one request and its answer cost here;
      * in-process BekkerSlave.do_step and SlaveProxy.do_step (plane cut, step, checks) on the same steps;
+     * a DCPLib peer (where tests/dcplib_build.py can build it): remote NRT with the front wheel served by a slave
+       built on DCPLib (tests/dcplib/contact_slave.cpp, the penalty law; DCPLib computes on its own thread, so
+       the master asks for the outputs after COMPUTED: two round trips per step), and the in-process
+       PenaltySlave.do_step on the same steps, compared with it;
    with each pass's user and system CPU per step of this process (getrusage) and of the server process
    (/proc/PID/stat, 10 ms ticks); the datagrams a step exchanges are counted (the master's socket, sent and
    received, over one untimed pass) and the remote wrench and diagnostics compared with the in-process ones
@@ -86,6 +90,7 @@ TERRAIN_MARGIN_M = 0.5  # beyond the front wheel's farthest reach
 SERVER_START_S = 60.0  # for `cosim serve` to write its description (imports, numba cache)
 ROUND_TRIP_CASES = ("remote NRT, server process", "remote NRT, server thread", "UDP floor (echo process)",
                     "in-process BekkerSlave.do_step", "in-process SlaveProxy.do_step")
+DCPLIB_CASES = ("remote NRT, DCPLib slave (penalty)", "in-process PenaltySlave.do_step")
 ROVER_CASES = ("in process", "remote NRT, server process", "remote NRT, server thread")
 
 
@@ -350,6 +355,26 @@ def round_trip_slaves(data: dict, stack: contextlib.ExitStack, tmp: Path) -> dic
     return servers, slaves
 
 
+def dcplib_slaves(data: dict, stack: contextlib.ExitStack, tmp: Path) -> tuple[dict, str]:
+    """The front wheel served by the DCPLib contact slave and the in-process penalty tier (DCPLIB_CASES), set up
+    and started, ended with ``stack``; or none and why."""
+    from tests.dcplib_build import CONTACT_SLAVE_MAPPING, DcplibUnavailable, contact_slave, programs
+
+    try:
+        _, description = stack.enter_context(contact_slave(programs(), tmp))
+    except DcplibUnavailable as exc:
+        return {}, str(exc)
+    penalty = copy.deepcopy(data)
+    penalty["rover"]["wheels"][0]["contact"] = {"type": "penalty"}
+    remote = copy.deepcopy(data)
+    remote["rover"]["wheels"][0]["contact"] = {"type": "dcp", "description": str(description),
+                                               **CONTACT_SLAVE_MAPPING}
+    slaves = {DCPLIB_CASES[0]: started_slave(remote), DCPLIB_CASES[1]: started_slave(penalty)}
+    for slave in slaves.values():
+        stack.callback(slave.end)
+    return slaves, ""
+
+
 def round_trip_calls(data: dict, slaves: dict, stack: contextlib.ExitStack) -> dict:
     """Each case's call on one recorded StepInput."""
     remote = slaves[ROUND_TRIP_CASES[0]]
@@ -360,7 +385,8 @@ def round_trip_calls(data: dict, slaves: dict, stack: contextlib.ExitStack) -> d
     return {ROUND_TRIP_CASES[0]: remote.do_step, ROUND_TRIP_CASES[1]: slaves[ROUND_TRIP_CASES[1]].do_step,
             ROUND_TRIP_CASES[2]: lambda step: udp_pair(sock, datagram, buffer),
             ROUND_TRIP_CASES[3]: slaves[ROUND_TRIP_CASES[3]].do_step,
-            ROUND_TRIP_CASES[4]: lambda step: proxy.do_step(step.t_s, step.step_s, step.state)}
+            ROUND_TRIP_CASES[4]: lambda step: proxy.do_step(step.t_s, step.step_s, step.state),
+            **{name: slaves[name].do_step for name in DCPLIB_CASES if name in slaves}}
 
 
 def timed_pass(call, steps, server_pid: int | None) -> dict:
@@ -391,11 +417,17 @@ def round_trips(args, tmp: Path) -> dict:
     warm, timed = steps[:WARM_UP_STEPS], steps[WARM_UP_STEPS:]
     with contextlib.ExitStack() as stack:
         servers, slaves = round_trip_slaves(data, stack, tmp)
-        calls = round_trip_calls(data, slaves, stack)
         process_slave = slaves[ROUND_TRIP_CASES[0]]
+        peers, dcplib_missing = dcplib_slaves(data, stack, tmp)
+        slaves.update(peers)
+        calls = round_trip_calls(data, slaves, stack)
         reference = step_results(slaves[ROUND_TRIP_CASES[3]], timed)
         identical = {name: bool(np.array_equal(step_results(slaves[name], timed), reference))
                      for name in ROUND_TRIP_CASES[:2]}
+        dcplib_deviation = None
+        if peers:  # the DCPLib peer against the in-process penalty tier: largest wrench difference / largest wrench
+            remote_rows, local_rows = (step_results(slaves[name], timed)[:, :6] for name in DCPLIB_CASES)
+            dcplib_deviation = float(np.max(np.abs(remote_rows - local_rows)) / np.max(np.abs(local_rows)))
         sent, received = counted_datagrams(process_slave, timed)
         server_pid = servers[0].pid
         passes = {name: [] for name in calls}
@@ -409,6 +441,7 @@ def round_trips(args, tmp: Path) -> dict:
     return {"steps": len(timed), "repeats": args.repeats, "cases": figures,
             "datagrams_per_step": {"sent": sent, "received": received},
             "bit_identical_to_in_process": identical,
+            "dcplib_peer": {"missing": dcplib_missing, "wrench_deviation_from_in_process": dcplib_deviation},
             "process_session": {k: remote_figures[k] for k in ("lost", "duplicated", "reordered", "missing_outputs",
                                                                "retransmissions")},
             "goal": {"median_us_at_most": ROUND_TRIP_GOAL_US, "measured_us": median,
@@ -566,6 +599,12 @@ def print_round_trips(r: dict) -> None:
     print(f"  datagrams per remote NRT step (master's socket): {d['sent']:g} sent, {d['received']:g} received; "
           f"remote = in-process wrench and diagnostics bit for bit: "
           + ", ".join(f"{k.split(', ')[1]} {'yes' if v else 'NO'}" for k, v in r["bit_identical_to_in_process"].items()))
+    peer = r["dcplib_peer"]
+    if peer["missing"]:
+        print(f"  DCPLib peer not measured: {peer['missing']}")
+    else:
+        print(f"  DCPLib peer: largest wrench difference from the in-process penalty tier "
+              f"{peer['wrench_deviation_from_in_process']:.2g} of the largest wrench component")
     s = r["process_session"]
     print(f"  process session: lost {s['lost']}, duplicated {s['duplicated']}, reordered {s['reordered']}, "
           f"missing outputs {s['missing_outputs']}, retransmissions {s['retransmissions']}")

@@ -16,10 +16,12 @@ folder; the cache is ``$DCPLIB_CACHE`` or ``~/.cache/rover-cosim/dcplib``.
 """
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import hashlib
 import os
 import shutil
+import socket
 import subprocess
 import sys
 import tempfile
@@ -38,6 +40,21 @@ PROGRAMS = {
     "example_master": (("example/master/src/Main.cpp",), ("example/master/src",), ("-lxerces-c", "-lpthread")),
 }
 DEBIAN_PACKAGES = ("libasio-dev", "libxerces-c-dev", "libzip-dev")
+
+
+CONTACT_SLAVE_MAPPING = {  # contact_slave's Modelica frame_a variables on the contract (a type: dcp contact's keys)
+    "inputs": {"position": [f"frame_a.r_0[{i}]" for i in (1, 2, 3)],
+               "rotation": {"form": "world_to_body",
+                            "variables": [f"frame_a.R.T[{i},{j}]" for i in (1, 2, 3) for j in (1, 2, 3)]},
+               "velocity": [f"v_0[{i}]" for i in (1, 2, 3)],
+               "angular_velocity": {"frame": "wheel", "variables": [f"frame_a.R.w[{i}]" for i in (1, 2, 3)]},
+               "terrain_point": [f"terrain.point[{i}]" for i in (1, 2, 3)],
+               "terrain_normal": [f"terrain.normal[{i}]" for i in (1, 2, 3)]},
+    "outputs": {"force": {"frame": "wheel", "sign": "cut", "variables": [f"frame_a.f[{i}]" for i in (1, 2, 3)]},
+                "torque": {"frame": "wheel", "sign": "cut", "variables": [f"frame_a.t[{i}]" for i in (1, 2, 3)]}},
+    "diagnostics": {"sinkage_m": "sinkage", "wheel_load_N": "wheel_load", "slip": "slip",
+                    "friction_force_N": "friction_force"},
+}
 
 
 class DcplibUnavailable(RuntimeError):
@@ -67,6 +84,25 @@ def programs() -> dict[str, Path]:
         with ThreadPoolExecutor(max_workers=2) as pool:  # the compiler is the slow part: one per core
             built = {name: pool.submit(_compiled, name, source, prefix, cache, compiler) for name in PROGRAMS}
             return {name: future.result() for name, future in built.items()}
+
+
+@contextlib.contextmanager
+def contact_slave(built: dict, folder: Path, op_mode: str = "NRT"):
+    """The contact slave (``built``: programs()) in its own process on a free loopback port: the process and the
+    description it wrote into ``folder`` (DCPLib's writer)."""
+    description = Path(folder) / f"dcplib_contact_slave_{op_mode}.xml"
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    process = subprocess.Popen([built["contact_slave"], str(port), str(description), op_mode],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        if process.stdout.readline().strip() != "ready":
+            raise DcplibUnavailable(f"the DCPLib contact slave did not start: {process.stderr.read().strip()}")
+        yield process, description
+    finally:
+        process.kill()
+        process.communicate(timeout=10)
 
 
 def _cache_root() -> Path:

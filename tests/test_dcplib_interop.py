@@ -21,7 +21,6 @@ import subprocess
 import time
 import uuid
 import xml.etree.ElementTree as ElementTree
-from contextlib import contextmanager
 
 import numpy as np
 import pytest
@@ -30,7 +29,7 @@ from cosim.dcp import pdu
 from cosim.dcp.description import read_slave_description
 from cosim.dcp.pdu import DataType, OpMode, Scope, State, TransportProtocol
 from conftest import run
-from dcplib_build import DcplibUnavailable, programs
+from dcplib_build import CONTACT_SLAVE_MAPPING, DcplibUnavailable, contact_slave, programs
 from test_dcp_remote import cosim_serve, front_wheel_and_soil, reference_results, rover, wheel_states
 
 UDP = TransportProtocol.UDP_IPV4
@@ -97,33 +96,6 @@ def free_udp_port() -> int:
         return probe.getsockname()[1]
 
 
-@contextmanager
-def dcplib_slave(dcplib, tmp_path, op_mode):
-    """The DCPLib contact slave in its own process on a free port; the description it wrote (DCPLib's writer)."""
-    description = tmp_path / f"dcplib_slave_{op_mode}.xml"
-    process = subprocess.Popen([dcplib["contact_slave"], str(free_udp_port()), str(description), op_mode],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        assert process.stdout.readline().strip() == "ready", process.stderr.read()
-        yield process, description
-    finally:
-        process.kill()
-        process.communicate(timeout=10)
-
-
-FRAME_A = {  # the slave's Modelica frame_a variables, mapped onto the contract as an FMU's would be
-    "inputs": {"position": [f"frame_a.r_0[{i}]" for i in (1, 2, 3)],
-               "rotation": {"form": "world_to_body",
-                            "variables": [f"frame_a.R.T[{i},{j}]" for i in (1, 2, 3) for j in (1, 2, 3)]},
-               "velocity": [f"v_0[{i}]" for i in (1, 2, 3)],
-               "angular_velocity": {"frame": "wheel", "variables": [f"frame_a.R.w[{i}]" for i in (1, 2, 3)]},
-               "terrain_point": [f"terrain.point[{i}]" for i in (1, 2, 3)],
-               "terrain_normal": [f"terrain.normal[{i}]" for i in (1, 2, 3)]},
-    "outputs": {"force": {"frame": "wheel", "sign": "cut", "variables": [f"frame_a.f[{i}]" for i in (1, 2, 3)]},
-                "torque": {"frame": "wheel", "sign": "cut", "variables": [f"frame_a.t[{i}]" for i in (1, 2, 3)]}},
-    "diagnostics": {"sinkage_m": "sinkage", "wheel_load_N": "wheel_load", "slip": "slip",
-                    "friction_force_N": "friction_force"},
-}
 LOADS = ("front.force_x_N", "front.force_z_N", "front.wheel_load_N", "rear.wheel_load_N")
 
 
@@ -144,8 +116,8 @@ def test_a_dcplib_slave_as_the_front_wheel_gives_the_in_process_penalty_loads(op
     end_time_s = 1.0 if op_mode == "NRT" else 2.0
     local, local_summary = run(penalty_rover(end_time_s, {"type": "penalty"}), tmp_path / "local")
     assert local_summary["status"] == "ok"
-    with dcplib_slave(dcplib, tmp_path, op_mode) as (process, description):
-        front = {"type": "dcp", "description": str(description), "op_mode": op_mode, **FRAME_A}
+    with contact_slave(dcplib, tmp_path, op_mode) as (process, description):
+        front = {"type": "dcp", "description": str(description), "op_mode": op_mode, **CONTACT_SLAVE_MAPPING}
         remote, summary = run(penalty_rover(end_time_s, front, realtime=op_mode == "SRT"), tmp_path / "remote")
         assert process.poll() is None, process.stderr.read()  # the slave is still serving: nothing crashed it
     assert summary["status"] == "ok", summary["error"]

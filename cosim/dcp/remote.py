@@ -512,6 +512,8 @@ class DcpSlave(ContactSlave):
         self.config = config
         self.info = mapping_slave_info(config.mapping, "DCP slave", "dcp")
         self.address, self.timeout_s = config.address, config.timeout_s  # named by real-time runs and fallbacks
+        self.label = f"DCP slave {config.description.name}"  # the slave proxy's name for it
+        self.force_sign_key = config.mapping.force_sign_key  # named by the proxy if the force pulls into the ground
         self.free_running = config.op_mode == "SRT"  # steps on its own clock: a late real-time step waits for nothing
         self.session: DcpSession | None = None
         self.running = self.ended = False
