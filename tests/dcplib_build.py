@@ -52,7 +52,7 @@ CONTACT_SLAVE_MAPPING = {  # contact_slave's Modelica frame_a variables on the c
                "terrain_normal": [f"terrain.normal[{i}]" for i in (1, 2, 3)]},
     "outputs": {"force": {"frame": "wheel", "sign": "cut", "variables": [f"frame_a.f[{i}]" for i in (1, 2, 3)]},
                 "torque": {"frame": "wheel", "sign": "cut", "variables": [f"frame_a.t[{i}]" for i in (1, 2, 3)]}},
-    "diagnostics": {"sinkage_m": "sinkage", "wheel_load_N": "wheel_load", "slip": "slip",
+    "diagnostics": {"sinkage_m": "sinkage", "slip": "slip", "wheel_load_N": "wheel_load",  # the penalty tier's order
                     "friction_force_N": "friction_force"},
 }
 

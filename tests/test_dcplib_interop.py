@@ -7,7 +7,8 @@ expect, so these tests pair the project with code it did not write.
   front wheel, NRT and SRT, against the in-process penalty tier;
 * a DCPLib NRT master (tests/dcplib/nrt_master.cpp) driving ``cosim serve`` for 1000 steps, against the tier's
   own steps, bit for bit;
-* DCPLib's example master (SRT, its source unchanged) against ``cosim serve``.
+* DCPLib's example master (SRT, its source unchanged) against ``cosim serve``;
+* the master's recovery from lost control PDUs with a DCPLib slave, which checks sequence ids strictly.
 
 Where DCPLib cannot be built they skip with the reason, except under CI (``CI`` set), where they fail.
 """
@@ -30,7 +31,10 @@ from cosim.dcp.description import read_slave_description
 from cosim.dcp.pdu import DataType, OpMode, Scope, State, TransportProtocol
 from conftest import run
 from dcplib_build import CONTACT_SLAVE_MAPPING, DcplibUnavailable, contact_slave, programs
-from test_dcp_remote import cosim_serve, front_wheel_and_soil, reference_results, rover, wheel_states
+from contact_slaves.penalty import PenaltySlave
+from cosim.dcp.pdu import PduType
+from test_dcp_remote import (StepRelay, cosim_serve, dcp_slave, front_wheel_and_soil, reference_results, rover,
+                             step_remote, wheel_states)
 
 UDP = TransportProtocol.UDP_IPV4
 
@@ -184,3 +188,50 @@ def test_dcplibs_example_master_runs_against_cosim_serve(dcplib, tmp_path):
     assert announced == ["CONFIGURATION", "PREPARING", "PREPARED", "CONFIGURING", "CONFIGURED", "SYNCHRONIZING",
                          "SYNCHRONIZED", "RUNNING", "STOPPING", "STOPPED", "ALIVE"]
     assert "RSP_nack" not in example.stdout
+
+
+# -- recovery against a slave that checks sequence ids strictly -----------------------------------------------------
+def _at_step(step, direction, kinds):
+    """A StepRelay fault: the datagrams of the given (PDU type, k) going ``direction`` in that step dropped."""
+    def fault(going, at, kind, k, datagram):
+        return None if going == direction and at == step and (kind, k) in kinds else datagram
+    return fault
+
+
+ACK, NTF, DAT = PduType.RSP_ACK, PduType.NTF_STATE_CHANGED, PduType.DAT_INPUT_OUTPUT
+STRICT_FAULTS = {  # name: (the StepRelay fault at step 5, the step's outputs lost, a request lost or unanswered)
+    "do_step lost": (_at_step(5, "to_server", {(PduType.STC_DO_STEP, 0)}), False, True),
+    "do_step's ACK lost": (_at_step(5, "to_client", {(ACK, 0)}), False, False),
+    "COMPUTED lost": (_at_step(5, "to_client", {(NTF, 1)}), False, False),  # NTF 0 is COMPUTING
+    "send_outputs lost": (_at_step(5, "to_server", {(PduType.STC_SEND_OUTPUTS, 0)}), False, True),
+    "send_outputs' ACK and the outputs lost": (_at_step(5, "to_client", {(ACK, 1), (DAT, 0)}), True, True),
+}
+
+
+@pytest.mark.parametrize("case", STRICT_FAULTS)
+def test_the_master_recovers_lost_control_pdus_with_a_dcplib_slave(case, dcplib, tmp_path):
+    """DCPLib refuses a sequence id it has taken (INVALID_SEQUENCE_ID) and one that skips ahead: a re-sent request
+    must be read as taken, a refused one replaced by a fresh id. Every step's wrench is the in-process penalty
+    tier's (the same law in C: to rounding), the step whose outputs were lost holds the one before."""
+    fault, outputs_lost, resent = STRICT_FAULTS[case]
+    wheel, soil = front_wheel_and_soil(rover())
+    n = 12
+    local = PenaltySlave()
+    local.setup(wheel, soil)
+    local.start(0.0)
+    expected = [np.concatenate((r.wrench.to_array(), r.diagnostics)) for r in
+                (local.do_step(step) for step in wheel_states(wheel.wheel_id, n))]
+    with contact_slave(dcplib, tmp_path) as (process, description):
+        with StepRelay(("127.0.0.1", read_slave_description(description, "d").control_port), fault) as relay:
+            slave = dcp_slave(description, relay.address, retry_interval_s=0.02, **CONTACT_SLAVE_MAPPING)
+            results = step_remote(slave, wheel, soil, n)
+        assert process.poll() is None, process.stderr.read()
+    assert sum(relay.dropped.values()) >= 1
+    assert expected[5][2] > 10.0  # the faulted step carries load
+    for k in range(n):
+        reference = expected[k - 1] if k == 5 and outputs_lost else expected[k]
+        np.testing.assert_allclose(results[k], reference, rtol=1e-9, atol=1e-9, err_msg=f"step {k}")
+    figures = slave.run_figures()
+    assert figures["missing_outputs"] == int(outputs_lost)
+    # the first step's STC_send_outputs, refused while DCPLib computed, sent again fresh; a lost request re-sent
+    assert not slave.session.pipelined and figures["retransmissions"] >= 1 + resent
