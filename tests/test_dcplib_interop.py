@@ -103,6 +103,9 @@ def free_udp_port() -> int:
 LOADS = ("front.force_x_N", "front.force_z_N", "front.wheel_load_N", "rear.wheel_load_N")
 
 
+STIFFNESS_N_PER_M = 3.0e5  # the penalty tier's default is 2e5 N/m
+
+
 def penalty_rover(end_time_s: float, front: dict, realtime: bool = False) -> dict:
     data = rover(end_time_s)
     for wheel in data["rover"]["wheels"]:
@@ -115,13 +118,16 @@ def penalty_rover(end_time_s: float, front: dict, realtime: bool = False) -> dic
 
 @pytest.mark.parametrize("op_mode", ["NRT", "SRT"])
 def test_a_dcplib_slave_as_the_front_wheel_gives_the_in_process_penalty_loads(op_mode, dcplib, tmp_path):
-    """The DCPLib slave computes on its own thread and checks every sequence id; NRT: the loads step by step,
+    """The DCPLib slave computes on its own thread and checks every sequence id; its stiffness, not its default,
+    comes from the YAML (CFG_parameter) and the in-process tier gets the same. NRT: the loads step by step,
     SRT (real time, the slave on its own clock, the wrench a step or so behind): the mean loads once settled."""
     end_time_s = 1.0 if op_mode == "NRT" else 2.0
-    local, local_summary = run(penalty_rover(end_time_s, {"type": "penalty"}), tmp_path / "local")
+    local_tier = {"type": "penalty", "stiffness_N_per_m": STIFFNESS_N_PER_M}
+    local, local_summary = run(penalty_rover(end_time_s, local_tier), tmp_path / "local")
     assert local_summary["status"] == "ok"
     with contact_slave(dcplib, tmp_path, op_mode) as (process, description):
-        front = {"type": "dcp", "description": str(description), "op_mode": op_mode, **CONTACT_SLAVE_MAPPING}
+        front = {"type": "dcp", "description": str(description), "op_mode": op_mode, **CONTACT_SLAVE_MAPPING,
+                 "parameters": {"stiffness": STIFFNESS_N_PER_M}}
         remote, summary = run(penalty_rover(end_time_s, front, realtime=op_mode == "SRT"), tmp_path / "remote")
         assert process.poll() is None, process.stderr.read()  # the slave is still serving: nothing crashed it
     assert summary["status"] == "ok", summary["error"]
