@@ -50,7 +50,8 @@ def _value(value, scale: float, spec: str) -> str:
     return f"{scale * value:{spec}}" if value is not None else f"{'n/a':>{width}}"
 
 
-# the warnings this command printed on stderr: each once, however many places report it
+# the warnings the current command printed on stderr: each once, however many places report it (emptied by main
+# as each command starts: a later command in the same process prints its own warnings again)
 _PRINTED_WARNINGS: set = set()
 
 
@@ -527,6 +528,7 @@ WARNING_ON_STDERR = ("run", "rig", "validation", "experiment")
 
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
+    _PRINTED_WARNINGS.clear()
     if args.command not in STOPPABLE:
         return COMMANDS[args.command](args)
     with stop_on_signals(), (_warnings_on_stderr() if args.command in WARNING_ON_STDERR else contextlib.nullcontext()):

@@ -85,8 +85,9 @@ class _Drive:
 
 
 @contextlib.contextmanager
-def _exudyn_console_to_log():
-    """Exudyn prints a failed solve's banner and hints on stdout; send them to the run's log instead."""
+def _exudyn_console_kept(kept: list):
+    """Exudyn prints a failed solve's banner and hints on stdout: kept instead, as one line appended to ``kept``
+    when the block ends, for the run's log."""
     fd, name = tempfile.mkstemp(prefix="exudyn_", suffix=".txt")
     was_printing = exu.config.printToConsole
     exu.SetWriteToFile(name, True, False, True)  # flushed at every print: else Exudyn's file stays empty
@@ -103,7 +104,7 @@ def _exudyn_console_to_log():
         if os.path.exists(name):
             os.unlink(name)
         if text:
-            logging.getLogger("cosim.exudyn").warning("Exudyn said: %s", text)
+            kept.append(text)
 
 
 @functools.lru_cache(maxsize=8)
@@ -213,22 +214,28 @@ class ExudynMaster:
                 return False
             return True
 
+        exudyn_said = []
+        failed = True  # until the solve returns having taken every step
         self.mbs.SetPreStepUserFunction(pre_step)
         try:
-            with _exudyn_console_to_log():
+            with _exudyn_console_kept(exudyn_said):
                 ok = self.mbs.SolveDynamic(settings, solverType=exu.DynamicSolverType.GeneralizedAlpha,
                                            showHints=False, showCausingItems=False)
+            failed = not ok or bool(failure) or k + 1 < n_steps * substeps
         except Exception as exc:
             if failure:
                 raise failure[0] from None
-            ok, said = False, str(exc)
+            said = str(exc)
         else:
             said = "Newton did not converge"
         finally:
             self.mbs.SetPreStepUserFunction(0)
+            if exudyn_said:  # a failed solve's banner tells of the error that ends the run: logged with it, no warning
+                logging.getLogger("cosim.exudyn").log(logging.ERROR if failed else logging.WARNING,
+                                                      "Exudyn said: %s", exudyn_said[0])
         if failure:
             raise failure[0]
-        if not ok or k + 1 < n_steps * substeps:
+        if failed:
             t_fail = t0_s + (k + 1) * solver_step
             raise SolverError(f"Exudyn solver failed at t={t_fail:.6g} s ({said})", t_fail)
         self._update_controls(t0_s + n_steps * step_s)  # t_N is observed like every other communication point

@@ -162,6 +162,15 @@ def test_rig_soil_warnings_name_the_tier(rig, tmp_path, capsys):
     assert "warning: rig.tiers.bekker.soil.n: n = 2.5 is outside" in capsys.readouterr().err
 
 
+def test_each_command_in_one_process_prints_its_own_warnings(rig, tmp_path, capsys):
+    """A script calling main twice: the second command prints the warning the first one printed, once."""
+    rig["rig"]["tiers"]["bekker"] = {"type": "bekker", "soil": {"preset": "lunar_nominal_bekker", "n": 2.5}}
+    path = _write(tmp_path, rig, "rig.yaml")
+    for _ in range(2):
+        assert main(["validate", path]) == 0
+        assert capsys.readouterr().err.count("warning: rig.tiers.bekker.soil.n: n = 2.5 is outside") == 1
+
+
 SHIPPED = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "examples").rglob("*.yaml")
                  if "experiment" not in p.parts)
 
