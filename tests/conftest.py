@@ -35,6 +35,27 @@ def flat_rover(contact: dict, end_time_s: float = 2.0, gravity="moon", **rover) 
     return data
 
 
+# a run that a signal or a time limit must stop lasts this long (simulated): two minutes of wall time at
+# cpu/sim 0.02 (the paper rover with Bekker on a fast machine), where the tests stop it within seconds
+OUTLASTING_END_TIME_S = 6000.0
+# enough for single-point tiers; the terrain for OUTLASTING_END_TIME_S then has 16000 nodes along x (at most 20000)
+COARSE_SPACING_M = 0.05
+
+
+def outlasting(data: dict, end_time_s: float = OUTLASTING_END_TIME_S) -> dict:
+    """The rover scenario ``data`` running ``end_time_s`` on a terrain long enough for all of it: the rover
+    drives no faster than its wheels' rims (wheel_defaults' angular speed x (radius + grouser height)), so the
+    run ends at its end time, not at the terrain's end, however fast the machine is."""
+    wheel = data["rover"]["wheel_defaults"]
+    rim_m_per_s = abs(wheel["drive"]["angular_velocity_rad_per_s"]) * (
+        wheel["radius_m"] + wheel.get("grouser_height_m", 0.0))
+    x_min_m = data["terrain"]["x_range_m"][0]
+    data["simulation"]["end_time_s"] = end_time_s
+    # 1 m beyond the start: the leading wheel's mount ahead of the chassis centre and its footprint
+    data["terrain"]["x_range_m"] = [x_min_m, data["rover"]["start_x_m"] + 1.0 + rim_m_per_s * end_time_s]
+    return data
+
+
 def run(data: dict, out: Path, observers=(), base_dir: Path = EXAMPLES) -> tuple[pd.DataFrame, dict]:
     scenario = parse_scenario(copy.deepcopy(data), base_dir)
     summary = run_scenario(scenario, out, progress=False, extra_observers=observers)

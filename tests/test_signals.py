@@ -20,7 +20,7 @@ import pandas as pd
 import pytest
 import yaml
 
-from conftest import example
+from conftest import COARSE_SPACING_M, example, outlasting
 from cosim_app import cli
 from cosim.interrupt import stop_on_signals
 
@@ -28,17 +28,20 @@ ROOT = Path(__file__).resolve().parents[1]
 EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
 
 
-def scenario_file(tmp_path: Path, name: str, end_time_s: float) -> Path:
-    """An example with an end time it cannot reach before the signal (stepping starts after a few seconds)."""
+def scenario_file(tmp_path: Path, name: str, end_time_s: float, spacing_m: float) -> Path:
+    """An example with an end time no machine reaches before the signal, on a terrain long enough for it."""
     data = example(name)
-    data["simulation"]["end_time_s"] = end_time_s
+    data["terrain"]["spacing_m"] = spacing_m
+    outlasting(data, end_time_s)
     data["output"].pop("dir", None)
     path = tmp_path / name
     path.write_text(yaml.safe_dump(data))
     return path
 
 
-SCENARIOS = {"bekker": ("paper_rover.yaml", 20.0), "scm": ("scm_bekker.yaml", 10.0)}
+# example, end time (s) and terrain spacing (m): SCM deforms the soil at the nodes and needs its example's grid,
+# whose 20000 nodes along x at most hold 1400 s of travel (over a minute of wall time at its cpu/sim 0.06 or more)
+SCENARIOS = {"bekker": ("paper_rover.yaml", 6000.0, COARSE_SPACING_M), "scm": ("scm_bekker.yaml", 1400.0, 0.01)}
 
 
 def start(tmp_path: Path, command: str, path: Path) -> subprocess.Popen:
@@ -103,13 +106,14 @@ def assert_interrupted_run_is_complete(code, stderr, run_dir: Path, signum, step
 
 
 def check_tries(tmp_path: Path, kind: str, signum, tries: int, seed: int):
-    name, end_time_s = SCENARIOS[kind]
+    name, end_time_s, spacing_m = SCENARIOS[kind]
     rng = random.Random(seed)
     for k in range(tries):
         folder = tmp_path / f"try{k}"
         folder.mkdir()
         delay_s = rng.uniform(0.0, 1.5)
-        code, stderr, run_dir = interrupt(folder, "run", scenario_file(folder, name, end_time_s), signum, delay_s)
+        code, stderr, run_dir = interrupt(folder, "run", scenario_file(folder, name, end_time_s, spacing_m), signum,
+                                          delay_s)
         try:
             _, rut_m = assert_interrupted_run_is_complete(code, stderr, run_dir, signum)
         except AssertionError as exc:
@@ -133,8 +137,7 @@ def test_twenty_signals_at_random_times(tmp_path, kind, signum):
 
 
 def test_a_second_signal_stops_at_once_with_one_line(tmp_path):
-    name, end_time_s = SCENARIOS["scm"]
-    code, stderr, run_dir = interrupt(tmp_path, "run", scenario_file(tmp_path, name, end_time_s), signal.SIGINT,
+    code, stderr, run_dir = interrupt(tmp_path, "run", scenario_file(tmp_path, *SCENARIOS["scm"]), signal.SIGINT,
                                       0.2, second_after_s=0.01)
     assert code == 130, stderr
     assert "interrupted by SIGINT" in the_one_line(stderr)
@@ -145,6 +148,8 @@ def test_a_rig_run_stops_with_its_point_saved(tmp_path):
     rig = yaml.safe_load((ROOT / "examples" / "rig" / "lunar_scm_vs_bekker.yaml").read_text())
     rig["rig"]["slips"] = [0.2]
     rig["rig"]["tiers"] = {"scm": rig["rig"]["tiers"]["scm"]}
+    rig["rig"]["settle_travel_m"] = 150.0  # 1500 s at 0.1 m/s, a minute or more of wall time before its window
+    rig["terrain"]["x_range_m"] = [0.0, rig["rig"]["start_x_m"] + 150.0 + rig["rig"]["average_travel_m"] + 1.0]
     path = tmp_path / "rig.yaml"
     path.write_text(yaml.safe_dump(rig))
     code, stderr, run_dir = interrupt(tmp_path, "rig", path, signal.SIGTERM, 0.3)

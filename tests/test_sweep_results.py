@@ -28,6 +28,8 @@ from cosim_app.sweep_results import (CASE_COLUMNS, TABLE_CSV, TABLE_PARQUET, WIN
                                      parse_normalised_key, table_columns, table_rows, write_table)
 from cosim_app.sweep_run import CASES_DIR, CaseTask, SweepRun, plan_cases, run_case, write_case
 
+from conftest import COARSE_SPACING_M, OUTLASTING_END_TIME_S, outlasting
+
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 END_TIME_S = 2.0  # long enough for the steep case to fall onto its slope and stop
@@ -142,17 +144,17 @@ def test_case_json_holds_plain_json_figures(grid):
 
 def test_a_timed_out_case_has_figures_from_what_it_wrote(grid, tmp_path):
     _, _, tasks, _ = grid
-    task = dataclasses.replace(next(iter(tasks.values())), case_id="timeout", time_limit_s=1.5,
-                               data={**copy.deepcopy(next(iter(tasks.values())).data),
-                                     "simulation": {"end_time_s": 30.0, "communication_step_s": 0.001,
-                                                    "record_every_steps": 10}})
+    first = next(iter(tasks.values()))
+    data = copy.deepcopy(first.data)
+    data["terrain"]["spacing_m"] = COARSE_SPACING_M
+    task = dataclasses.replace(first, case_id="timeout", time_limit_s=1.5, data=outlasting(data))
     result = run_case(task)
     record = result["record"]
     assert record["status"] == "timeout"
     recorded = result["files"].get("timeseries.csv", b"").decode().splitlines()
     assert len(record["figures"]) == (1 if len(recorded) > 1 else 0)  # from the part it ran, or none
     for f in record["figures"]:
-        assert f["window_end_s"] < 30.0 and f["simulated_time_s"] < 30.0
+        assert f["window_end_s"] < OUTLASTING_END_TIME_S and f["simulated_time_s"] < OUTLASTING_END_TIME_S
         assert f["speed_m_per_s"] == pytest.approx(steady_window_speed_of_lines(recorded), rel=1e-9, abs=1e-12)
 
 

@@ -23,7 +23,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from conftest import example
+from conftest import COARSE_SPACING_M, OUTLASTING_END_TIME_S, example, outlasting
 
 TESTS = Path(__file__).resolve().parent
 BASE_END_TIME_S = 0.5
@@ -303,13 +303,15 @@ def test_each_case_equals_cosim_run_of_the_command_its_record_names(folder, loca
 
 # -- 4 and 6. failing cases and the time limit --------------------------------------------------------------------
 TIME_LIMIT_S = 4.0
-LONG_END_TIME_S = 60.0  # stepping alone takes several times TIME_LIMIT_S of cpu
-TROUBLE = {  # case -> (end time, terrain x range, soil n): item i of each list is case i
-    "ok": (0.3, [0.0, 4.0], 0.83),
-    "negative end time": (-1.0, [0.0, 4.0], 0.83),
-    "soil n a string": (0.3, [0.0, 4.0], "soft"),
-    "off the terrain": (0.5, [0.0, 0.76], 0.83),  # the front wheel's centre starts at x = 0.75 m
-    "too long": (LONG_END_TIME_S, [0.0, 4.0], 0.83),
+LONG_END_TIME_S = OUTLASTING_END_TIME_S  # far more than any machine steps within TIME_LIMIT_S
+LONG_X_RANGE_M = outlasting(example(), LONG_END_TIME_S)["terrain"]["x_range_m"]  # the rover stays on it
+BASE_SPACING_M = example()["terrain"]["spacing_m"]
+TROUBLE = {  # case -> (end time, terrain x range and spacing, soil n): item i of each list is case i
+    "ok": (0.3, [0.0, 4.0], BASE_SPACING_M, 0.83),
+    "negative end time": (-1.0, [0.0, 4.0], BASE_SPACING_M, 0.83),
+    "soil n a string": (0.3, [0.0, 4.0], BASE_SPACING_M, "soft"),
+    "off the terrain": (0.5, [0.0, 0.76], BASE_SPACING_M, 0.83),  # the front wheel's centre starts at x = 0.75 m
+    "too long": (LONG_END_TIME_S, LONG_X_RANGE_M, COARSE_SPACING_M, 0.83),
 }
 
 
@@ -318,7 +320,7 @@ def trouble_run(folder, scheduler):
     values = list(TROUBLE.values())
     sweep = write_sweep(folder, "trouble", time_limit_s=TIME_LIMIT_S, zip={
         "simulation.end_time_s": [v[0] for v in values], "terrain.x_range_m": [v[1] for v in values],
-        "terrain.soil.n": [v[2] for v in values]})
+        "terrain.spacing_m": [v[2] for v in values], "terrain.soil.n": [v[3] for v in values]})
     out = folder / "trouble"
     done = run_sweep_cli(sweep, out, "--scheduler", scheduler)
     by_name = dict(zip(TROUBLE, (r["case_id"] for r in table(out)))) if (out / "sweep.csv").is_file() else {}

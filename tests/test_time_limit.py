@@ -8,30 +8,30 @@ import time
 
 import pytest
 
-from conftest import flat_rover, run
+from conftest import COARSE_SPACING_M, OUTLASTING_END_TIME_S, flat_rover, outlasting, run
 from cosim.errors import Interrupted, TimeLimitExceeded
 from cosim.interrupt import PENDING, time_limit
 
 
-def long_flat_rover(end_time_s: float) -> dict:
-    """Flat soil long enough for the rover never to reach its end (about 0.12 m/s for 120 s)."""
-    data = flat_rover({"type": "bekker"}, end_time_s=end_time_s)
-    data["terrain"].update(x_range_m=[0.0, 40.0], spacing_m=0.05)
-    return data
+def long_flat_rover() -> dict:
+    """Bekker on flat soil, a run far longer than these tests wait, on a terrain it never reaches the end of."""
+    data = flat_rover({"type": "bekker"})
+    data["terrain"]["spacing_m"] = COARSE_SPACING_M
+    return outlasting(data)
 
 
 def test_a_run_past_its_limit_stops_with_its_results_kept(tmp_path):
     out = tmp_path / "run"
     start = time.perf_counter()
     with pytest.raises(TimeLimitExceeded) as info, time_limit(5.0):  # past the set-up (a few s at most)
-        run(long_flat_rover(end_time_s=120.0), out)
+        run(long_flat_rover(), out)
     elapsed = time.perf_counter() - start
     assert isinstance(info.value, Interrupted)  # the run treats it as a stop, not as a failure of the physics
     assert "time limit of 5 s" in str(info.value) and "at t=" in str(info.value)
-    assert 5.0 <= elapsed < 60.0  # 120 s simulated would take far longer on any machine
+    assert 5.0 <= elapsed < 60.0  # stopped at the limit, long before its end
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "interrupted" and "time limit of 5 s" in summary["error"]
-    assert 0.0 < summary["simulated_time_s"] < 120.0
+    assert 0.0 < summary["simulated_time_s"] < OUTLASTING_END_TIME_S
     rows = (out / "timeseries.csv").read_text().splitlines()
     assert len(rows) > 2  # the CSV up to the stop
     assert not PENDING.thread_stops  # the limit is gone with its block
@@ -98,7 +98,7 @@ def test_a_cancelled_sweep_case_stops_at_its_next_step(tmp_path):
     from cosim_app import sweep_run
 
     base = tmp_path / "rover.yaml"
-    base.write_text(yaml.safe_dump(long_flat_rover(end_time_s=120.0)))
+    base.write_text(yaml.safe_dump(long_flat_rover()))
     task = sweep_run.CaseTask("c1", "scenario", yaml.safe_load(base.read_text()), str(base))
     results = []
     case = threading.Thread(target=lambda: results.append(sweep_run.run_case(task)))
