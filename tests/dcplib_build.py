@@ -62,7 +62,11 @@ class DcplibUnavailable(RuntimeError):
 
 
 def dcplib_source() -> Path:
-    return Path(os.environ.get("DCPLIB_SOURCE", ROOT.parent / "shared" / "third_party" / "DCPLib"))
+    """$DCPLIB_SOURCE, else shared/third_party/DCPLib beside the project or beside a folder above it."""
+    if "DCPLIB_SOURCE" in os.environ:
+        return Path(os.environ["DCPLIB_SOURCE"])
+    candidates = [folder / "shared" / "third_party" / "DCPLib" for folder in ROOT.parents]
+    return next((c for c in candidates if (c / "CMakeLists.txt").is_file()), candidates[0])
 
 
 def programs() -> dict[str, Path]:
