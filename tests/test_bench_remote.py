@@ -96,10 +96,13 @@ def test_whole_run_on_tiny_sizes(tmp_path, capsys):
                        str(out)]) == 0
     result = json.loads(out.read_text())
     round_trip = result["round_trip"]
-    assert set(round_trip["cases"]) == set(bench.ROUND_TRIP_CASES) and round_trip["steps"] == 30
+    peer = round_trip["dcplib_peer"]
+    expected_cases = set(bench.ROUND_TRIP_CASES) | (set() if peer["missing"] else set(bench.DCPLIB_CASES))
+    assert set(round_trip["cases"]) == expected_cases and round_trip["steps"] == 30
+    assert peer["missing"] or peer["wrench_deviation_from_in_process"] < 1e-9  # the same law, in C
     assert round_trip["bit_identical_to_in_process"] == {bench.ROUND_TRIP_CASES[0]: True,
                                                         bench.ROUND_TRIP_CASES[1]: True}
-    assert round_trip["datagrams_per_step"] == {"sent": 3.0, "received": 5.0}
+    assert round_trip["datagrams_per_step"] == {"sent": 3.0, "received": 7.0}
     assert round_trip["goal"]["met"] == (round_trip["goal"]["measured_us"] <= bench.ROUND_TRIP_GOAL_US)
     assert set(result["rover"]["medians"]) == set(bench.ROVER_CASES)
     assert result["rover"]["ratios_to_in_process"]["in process"] == {"wall_per_sim": 1.0, "cpu_per_sim": 1.0}
