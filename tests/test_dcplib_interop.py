@@ -205,12 +205,15 @@ def _at_step(step, direction, kinds):
 
 
 ACK, NTF, DAT = PduType.RSP_ACK, PduType.NTF_STATE_CHANGED, PduType.DAT_INPUT_OUTPUT
-STRICT_FAULTS = {  # name: (the StepRelay fault at step 5, the step's outputs lost, a request lost or unanswered)
+STRICT_FAULTS = {  # name: (the StepRelay fault, the step's outputs lost, a request lost or unanswered)
     "do_step lost": (_at_step(5, "to_server", {(PduType.STC_DO_STEP, 0)}), False, True),
     "do_step's ACK lost": (_at_step(5, "to_client", {(ACK, 0)}), False, False),
     "COMPUTED lost": (_at_step(5, "to_client", {(NTF, 1)}), False, False),  # NTF 0 is COMPUTING
     "send_outputs lost": (_at_step(5, "to_server", {(PduType.STC_SEND_OUTPUTS, 0)}), False, True),
     "send_outputs' ACK and the outputs lost": (_at_step(5, "to_client", {(ACK, 1), (DAT, 0)}), True, True),
+    # still pipelined: the send_outputs behind it skips a seq (refused with the do_step's), the fresh one after
+    # COMPUTED is a seq ahead (refused with its own): both follow the slave's numbering
+    "the first do_step lost": (_at_step(0, "to_server", {(PduType.STC_DO_STEP, 0)}), False, True),
 }
 
 
@@ -235,7 +238,7 @@ def test_the_master_recovers_lost_control_pdus_with_a_dcplib_slave(case, dcplib,
     assert sum(relay.dropped.values()) >= 1
     assert expected[5][2] > 10.0  # the faulted step carries load
     for k in range(n):
-        reference = expected[k - 1] if k == 5 and outputs_lost else expected[k]
+        reference = expected[k - 1] if k == 5 and outputs_lost else expected[k]  # the lost outputs: step 5's
         np.testing.assert_allclose(results[k], reference, rtol=1e-9, atol=1e-9, err_msg=f"step {k}")
     figures = slave.run_figures()
     assert figures["missing_outputs"] == int(outputs_lost)

@@ -236,7 +236,9 @@ class DcpSession:
                     if seq_after(seq, response.exp_seq) >= 1:  # it had this request already: its answer was lost
                         self._pending_seq = -1
                         return _HAD
-                    datagram, seq = self.renumbered(datagram, response.exp_seq), response.exp_seq
+                    datagram, seq = bytearray(datagram), response.exp_seq
+                    self.renumber(datagram, seq)
+                    self._pending_seq = seq
                     continue  # it expects an earlier seq (requests lost): this one takes it
                 self._pending_seq = -1
                 if isinstance(response, pdu.Nack):
@@ -249,13 +251,11 @@ class DcpSession:
                                        f"{_when(t_s)}")
             self.retransmissions += 1
 
-    def renumbered(self, datagram, seq: int) -> bytearray:
-        """``datagram`` (a request) with pdu_seq_id ``seq``, the session's numbering continuing after it (a strict
-        slave refuses any seq but the one after the last it took)."""
-        datagram = bytearray(datagram)
+    def renumber(self, datagram: bytearray, seq: int) -> None:
+        """Write pdu_seq_id ``seq`` into the request ``datagram``; the session's numbering continues after it (a
+        strict slave refuses any seq but the one after the last it took)."""
         _SEQ.pack_into(datagram, 1, seq)
-        self._pending_seq, self._next_seq = seq, (seq + 1) & _SEQ_MASK
-        return datagram
+        self._next_seq = (seq + 1) & _SEQ_MASK
 
     def transition(self, make, name: str, t_s: float | None, accepted: State, reached: State | None = None):
         """A state-changing request: ``accepted`` once acknowledged, then (if given) wait for ``reached``, which
@@ -428,17 +428,13 @@ class DcpSession:
         if response is _ACKED or (_sequence_refused(response) and seq_after(self.step_seq, response.exp_seq) >= 1):
             self.step_answered = True  # acknowledged, or (a strict slave's refused copy) taken before
         elif _sequence_refused(response):  # it expects an earlier seq: the step request takes that one
-            self.send(self.renumbered_step(response.exp_seq), "STC_do_step", None)
+            self.step_seq = response.exp_seq
+            self.renumber(self.do_step, self.step_seq)
+            if self.outputs_seq is not None and not self.outputs_answered:
+                self.outputs_seq = None  # sent behind a do_step the slave had not taken: sent again when COMPUTED
+            self.send(self.do_step, "STC_do_step", None)
         elif isinstance(response, pdu.Nack):
             self.refusal = ("STC_do_step", response.error_code)
-
-    def renumbered_step(self, seq: int):
-        self.step_seq = seq
-        _SEQ.pack_into(self.do_step, 1, seq)
-        self._next_seq = (seq + 1) & _SEQ_MASK
-        if self.outputs_seq is not None and not self.outputs_answered:
-            self.outputs_seq = None  # sent behind a do_step the slave had not taken: sent again when COMPUTED
-        return self.do_step
 
     def _on_outputs_response(self, response) -> None:
         if self.outputs_answered:
@@ -450,8 +446,7 @@ class DcpSession:
         elif _sequence_refused(response):
             if self.step_answered:  # it expects an earlier seq: this request takes that one
                 self.outputs_seq = response.exp_seq
-                _SEQ.pack_into(self.send_outputs, 1, self.outputs_seq)
-                self._next_seq = (self.outputs_seq + 1) & _SEQ_MASK
+                self.renumber(self.send_outputs, self.outputs_seq)
                 self.send(self.send_outputs, "STC_send_outputs", None)
             else:  # the do_step ahead of it is missing there: sent again when the slave has COMPUTED
                 self.outputs_seq = None
