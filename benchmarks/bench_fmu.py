@@ -1,4 +1,4 @@
-"""One FMU wheel's adapter step against the bare fmpy calls of the same FMU (issue 11, item 2: <= 2x).
+"""One FMU wheel's adapter step against the bare fmpy calls of the same FMU (target: <= 2x).
 
 For the penalty contact FMU (FMI 2.0) and the Bekker contact FMU (FMI 3.0), both built from fmus/, on a wheel
 rolling and sinking along a flat terrain, in one process, interleaved blocks of --block steps, medians of
@@ -12,7 +12,7 @@ rolling and sinking along a flat terrain, in one process, interleaved blocks of 
     -> wrench and diagnostics, checks), and the same through its SlaveProxy (+ contact plane, result checks);
 printed as ratios to both fmpy ways (the target: adapter <= 2 x fmpy fmi2*/fmi3*, the issue's bare); and, for
 the paper rover over --sim-time s (0: skipped), cpu/sim with the FMU slaves against the native slaves.
-``--tree DIR`` times another checkout's adapter (contract v2 and cosim_app/, e.g. the code before issue 11,
+``--tree DIR`` times another checkout's adapter (contract v2 and cosim_app/, e.g. revision 49f0db9,
 exported with ``git archive REV``) with this same harness.
 Usage: python benchmarks/bench_fmu.py [--repeats 15] [--block 2000] [--sim-time 10] [--tree DIR]
 """
@@ -219,7 +219,7 @@ def report(label, costs):
         print(f"  {name:18s} {us:7.1f} us   x{us / public:5.2f} of fmpy public   x{us / wrappers:5.2f} of fmpy "
               f"fmi2*/fmi3*")
     verdict = "met" if costs["adapter"] <= 2.0 * wrappers else "NOT met"
-    print(f"  target adapter <= 2 x the bare fmpy fmi2*/fmi3* calls (issue 11): {verdict}; the adapter's own work "
+    print(f"  target adapter <= 2 x the bare fmpy fmi2*/fmi3* calls: {verdict}; the adapter's own work "
           f"beyond the C calls {costs['adapter'] - costs['C calls']:.1f} us, the proxy's (plane, checks) "
           f"{costs['adapter + proxy'] - costs['adapter']:.1f} us")
 

@@ -1,4 +1,4 @@
-"""The per-step exchange overhead of the co-simulation loop against Exudyn alone, its floor and its jitter (issue 11).
+"""The per-step exchange overhead of the co-simulation loop against Exudyn alone, its floor and its jitter.
 
 One run on the paper rover (examples/paper_rover.yaml: planar, 1 ms communication steps). Every figure is
 cpu/sim (time.process_time seconds per simulated second, stepping only) and its ratio to (a):
@@ -27,7 +27,7 @@ the list, at the end of step 0 and of step N-1, and "rest" the total minus the c
 integration, the rest of the pre-step callback and the orchestrator's own code (with the young-generation
 collection every GC_EVERY_STEPS). The timers add their own cost (about 0.1-0.2 us per wrapped call), so the
 instrumented total is above the un-instrumented one.
-What the floor is made of (issue 11, item 2: why a target cannot go lower), in the same process after the
+What the floor is made of (why a target cannot go lower), in the same process after the
 runs, with no other run or thread going: on the floor model (held paper rover, ``none`` contacts)
 SolveDynamic without a pre-step function and with one returning True (interleaved, the minimum of
 max(--repeats, 3) solves each; per solver step: Exudyn alone, and the callback as with minus without), and by
@@ -46,7 +46,7 @@ lower bound", printed as a ratio to Exudyn alone next to the measured floor rati
 (floor <= 2.0, Bekker-Bekker <= 3.0, SCM-SCM <= 12 as ratios to (a); per SCM wheel proxy <= 1.2 x kernel) is
 printed with this run's figure and "met", or "not met: held by" the component furthest above its irreducible
 share (its figure), or, when the irreducible parts alone exceed the target, their largest one (target_verdict).
-Jitter (issue 11, item 4), skipped with ``--jitter-time 0``: (c) and (d) over ``--jitter-time`` simulated seconds
+Jitter, skipped with ``--jitter-time 0``: (c) and (d) over ``--jitter-time`` simulated seconds
 (the scenario's end time changed, nothing else: a run that stops early, e.g. the rover leaving the terrain, is
 measured over the steps it did and the reason printed). An observer called every step, last in the list,
 reads perf_counter and process_time (about 1.7 us) into preallocated arrays; a step's time is the difference
@@ -790,7 +790,7 @@ def print_table(runs: dict, replays: dict, components: dict, args) -> dict:
 
 
 COUNTED_CASES = ("(b) MBS floor", "(c) bekker-bekker", "(e) scm-scm")
-TARGETS = {"(b) MBS floor": 2.0, "(c) bekker-bekker": 3.0, "(e) scm-scm": 12.0}  # issue 11, item 2: x (a)
+TARGETS = {"(b) MBS floor": 2.0, "(c) bekker-bekker": 3.0, "(e) scm-scm": 12.0}  # x (a)
 SCM_PROXY_TARGET = 1.2  # the per-wheel SCM proxy step over its compiled kernel alone
 KERNELS_OF = {"(c) bekker-bekker": "(f) bekker-bekker kernels", "(e) scm-scm": "(f) scm-scm kernels"}
 
@@ -831,7 +831,7 @@ def print_floor_and_targets(figures: dict, results: dict) -> None:
           + f" = {sum(bound.values()):.1f}: x{figures['floor_lower_bound_ratio']:.2f} of (a); measured floor "
           f"x{results['ratios_to_exudyn_alone']['(b) MBS floor']:.2f} (cpu/sim medians), "
           f"x{figures['floor_instrumented_ratio']:.2f} (instrumented total over Exudyn alone)")
-    print("targets (issue 11, item 2), this run:")
+    print("targets, this run:")
     for target, (measured, verdict) in figures["targets"].items():
         print(f"  {target:<45} x{measured:6.2f}   {verdict}")
 

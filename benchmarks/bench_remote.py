@@ -1,4 +1,4 @@
-"""One wheel served over DCP 1.0 on loopback against the same wheel in process (issue 12, item 9).
+"""One wheel served over DCP 1.0 on loopback against the same wheel in process.
 
 The paper rover (examples/paper_rover.yaml: Bekker-Bekker, 1 ms communication steps) with its front wheel served
 by ``cosim serve examples/hil/bekker_wheel.yaml --port 0`` (a separate process; the port read from the
@@ -83,8 +83,8 @@ from cosim_app.serve import build_server, load_serve, write_description  # noqa:
 
 EXAMPLES = ROOT / "examples"
 SERVED_WHEEL = EXAMPLES / "hil" / "bekker_wheel.yaml"  # the paper rover's front wheel, Bekker tier
-ROUND_TRIP_GOAL_US = 100.0  # issue 12, item 9: median loopback round trip per step
-DEADLINE_MISS_GOAL = 0.01  # issue 12, item 9: at most 1 % of the SRT steps late
+ROUND_TRIP_GOAL_US = 100.0  # the goal: median loopback round trip per step
+DEADLINE_MISS_GOAL = 0.01  # the goal: at most 1 % of the SRT steps late
 WARM_UP_STEPS = 50  # per case and pass, untimed
 TERRAIN_MARGIN_M = 0.5  # beyond the front wheel's farthest reach
 SERVER_START_S = 60.0  # for `cosim serve` to write its description (imports, numba cache)

@@ -1,4 +1,4 @@
-"""Step cost of this working tree against a baseline revision, side by side in one run (issue 10, item 6).
+"""Step cost of this working tree against a baseline revision, side by side in one run.
 
 Usage: python benchmarks/bench_revisions.py [--baseline REV | --baseline-dir DIR] [--repeats N] [--end-time S]
 [--cases NAME ...] [--json PATH] [--no-build-fmus]
@@ -33,9 +33,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-# The last commit before the contract v2 work (issue 10) began: the pre-change figures the bound refers to.
+# The last commit before contract v2: the pre-change figures the bound refers to.
 DEFAULT_BASELINE = "90d3d96"
-BOUND = 1.05  # issue 10, item 6: no step cost more than 5 % above the pre-change figure
+BOUND = 1.05  # no step cost more than 5 % above the pre-change figure
 OK = "ok (within 5 %)"
 FMU_FILE = Path("fmus") / "build" / "bekker_contact.fmu"
 

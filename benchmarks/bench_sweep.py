@@ -1,4 +1,4 @@
-"""Sweep throughput on Dask with 1 and 2 workers against the bare run time of the same cases (issue 13, item 6).
+"""Sweep throughput on Dask with 1 and 2 workers against the bare run time of the same cases.
 
 The sweep: the paper rover (examples/paper_rover.yaml) over ``--end-time`` simulated seconds, ``--cases`` cases
 of a grid over terrain.ramp_angle_deg (0..25 deg; the rover does not reach the ramp in a short run, so the cases

@@ -14,7 +14,7 @@ exchanged whole under its one value reference: ``TransferLayout`` pairs the cont
 the simulation time and the FMU's error-level messages of that call; the FMU's log goes to the
 ``cosim.fmu`` logger (the run's ``run.log``) at the level of its status, under its wheel.
 
-Step cost (issue 11): everything is laid out at set-up; a step writes the inputs in place into a ctypes
+Step cost: everything is laid out at set-up; a step writes the inputs in place into a ctypes
 buffer (one compiled copy, plus ``vector.dot(rotation)`` for wheel-frame vectors), calls the FMU's C
 functions directly (fmpy's status check, no per-call conversion), rotates the outputs by
 ``rotation.dot`` and finishes them in one compiled call into the one StepResult the slave returns every

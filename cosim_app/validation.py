@@ -1,6 +1,6 @@
 """Validation report of the soil tiers: ``cosim validation [--out DIR] [--quick]``.
 
-Every comparison of issue 8, each as a table of value, reference, error, limit and verdict, computed in
+Every comparison of the soil tiers' validation, each as a table of value, reference, error, limit and verdict, computed in
 the run (nothing is copied from an earlier run) and written to ``DIR/validation.md`` with PNGs:
 
 1. closed forms: the SCM plate against Bekker's plate law; the Bekker tier against Bekker's rigid-wheel

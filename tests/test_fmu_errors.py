@@ -1,4 +1,4 @@
-"""FMU slaves (issue 9): mappings that would run meaninglessly, FMU failures in one line with the FMU's own
+"""FMU slaves: mappings that would run meaninglessly, FMU failures in one line with the FMU's own
 reason, its log under the right wheel and level, building without a compiler, `cosim info`, the exported
 FMU's units."""
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The masters' side of the per-step exchange (issue 11): states written in place, readings from the coordinate
+"""The masters' side of the per-step exchange: states written in place, readings from the coordinate
 vectors bit-identical to Exudyn's outputs, loads set only when they change, the pre-step time check."""
 import numpy as np
 import pytest

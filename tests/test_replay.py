@@ -1,4 +1,4 @@
-"""The replay slave (issue 12, item 7): one wheel's wrench and diagnostics played back from a run's timeseries.csv.
+"""The replay slave: one wheel's wrench and diagnostics played back from a run's timeseries.csv.
 
 References: the source run's own CSV (replaying its front wheel must write the same wrench and diagnostic
 columns and, when every step is recorded at full precision, the same motion bit for bit), closed forms for the

@@ -1,5 +1,5 @@
 """The validation report's quick subset: every section runs, the report says what it measured, and the
-checks that are bounds in issue 8 hold on it."""
+checks that are bounds of the validation hold on it."""
 import json
 
 import pytest
@@ -60,7 +60,7 @@ def test_quick_validation_bounds(quick_report):
     # Sinkage and pull: SCM's soil springs back behind the bottom by p/K_e (K_e is capped for a stable 1 ms
     # coupling) and that rear arc carries load and pushes forward, so SCM sinks a few per cent less and
     # pulls a few hundredths of W more than the rigid-plastic single-point tier; the report measures it
-    # (issue 8's 5 % and 0.03 W are not met on every soil). Bounds here: twice those.
+    # (the validation's 5 % and 0.03 W are not met on every soil). Bounds here: twice those.
     for r in rows:
         if r["section"] == "consistency" and r["quantity"] == "sinkage_m":
             assert abs(r["error"]) <= 0.10, r
