@@ -90,15 +90,19 @@ def programs() -> dict[str, Path]:
             return {name: future.result() for name, future in built.items()}
 
 
+def free_udp_port() -> int:
+    """A loopback UDP port free now (for a program that binds it itself)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
 @contextlib.contextmanager
 def contact_slave(built: dict, folder: Path, op_mode: str = "NRT"):
     """The contact slave (``built``: programs()) in its own process on a free loopback port: the process and the
     description it wrote into ``folder`` (DCPLib's writer)."""
     description = Path(folder) / f"dcplib_contact_slave_{op_mode}.xml"
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        port = probe.getsockname()[1]
-    process = subprocess.Popen([built["contact_slave"], str(port), str(description), op_mode],
+    process = subprocess.Popen([built["contact_slave"], str(free_udp_port()), str(description), op_mode],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         if process.stdout.readline().strip() != "ready":

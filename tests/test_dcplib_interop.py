@@ -17,7 +17,6 @@ from __future__ import annotations
 import copy
 import os
 import re
-import socket
 import subprocess
 import time
 import uuid
@@ -30,7 +29,7 @@ from cosim.dcp import pdu
 from cosim.dcp.description import read_slave_description
 from cosim.dcp.pdu import DataType, OpMode, Scope, State, TransportProtocol
 from conftest import run
-from dcplib_build import CONTACT_SLAVE_MAPPING, DcplibUnavailable, contact_slave, programs
+from dcplib_build import CONTACT_SLAVE_MAPPING, DcplibUnavailable, contact_slave, free_udp_port, programs
 from contact_slaves.penalty import PenaltySlave
 from cosim.dcp.pdu import PduType
 from test_dcp_remote import (StepRelay, cosim_serve, dcp_slave, front_wheel_and_soil, reference_results, rover,
@@ -94,15 +93,7 @@ def test_every_pdu_is_byte_for_byte_the_one_dcplib_builds(dcplib):
 
 
 # -- the project's master, a DCPLib slave ------------------------------------------------------------------------
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
-
-
 LOADS = ("front.force_x_N", "front.force_z_N", "front.wheel_load_N", "rear.wheel_load_N")
-
-
 STIFFNESS_N_PER_M = 3.0e5  # the penalty tier's default is 2e5 N/m
 
 

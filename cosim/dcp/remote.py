@@ -731,7 +731,8 @@ class DcpSlave(ContactSlave):
     def _recover(self, session: DcpSession, t_s: float) -> None:
         """No outputs within a retry interval: the step's unanswered requests sent again; with every request
         answered, INF_state says where the slave is: COMPUTED (the send_outputs came too early or was refused)
-        asks for the outputs again, RUNNING after the send_outputs means they were lost (held, counted)."""
+        asks for the outputs again, RUNNING after the send_outputs means they were lost (outputs_gone: held,
+        counted)."""
         now = perf_counter()
         if now >= self._give_up_at:
             session.broken = True
@@ -747,8 +748,6 @@ class DcpSlave(ContactSlave):
             return
         if state is _COMPUTED and session.outputs_due():
             session.request_outputs(t_s)
-        elif state is _RUNNING and session.outputs_answered:
-            session.outputs_acked = True  # RUNNING is current: gone
         elif state not in (_RUNNING, State.COMPUTING, _COMPUTED, State.SENDING_D):
             session.broken = True
             raise SlaveUnavailable(f"{self.describe}: the slave is in {state.name} after STC_do_step at t={t_s:.6g} s")

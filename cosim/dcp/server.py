@@ -192,10 +192,14 @@ class DcpSlaveServer:
         log.warning("master %s:%d %s in %s: registration dropped", host, port,
                     why or f"silent for {silent_s:.3g} s", self.state.name)
         self.counters["dropped_registrations"] += 1
+        self._release_master()
+        self._answered, self._answers = None, {}  # nobody re-sends to a dropped session
+        self._clear_configuration()
+
+    def _release_master(self) -> None:
+        """The session's end: the slave ended, no master, ALIVE."""
         self._end_slave()
         self._master, self.state, self._clock = None, State.ALIVE, None
-        self._answered, self._answers = None, {}
-        self._clear_configuration()
 
     def close(self) -> None:
         """Stop serving, end a live slave, close the socket (call once serve_forever has returned)."""
@@ -379,8 +383,7 @@ class DcpSlaveServer:
         return self._ack(request), None
 
     def _deregister(self, request, address):
-        self._end_slave()
-        self._master, self.state = None, State.ALIVE
+        self._release_master()
         log.info("master %s:%d deregistered", *address)
         return self._ack(request), None
 
@@ -526,9 +529,8 @@ class DcpSlaveServer:
     # -- the slave and its data -------------------------------------------------------------------------------
     def _make_step_input(self) -> None:
         """One float64 array of every canonical input; the StepInput's state and plane are views of it."""
-        self._inputs = np.zeros(len(INPUTS))
+        self._inputs = self._start_inputs.copy()  # a valid state until the first input arrives
         values = self._inputs
-        values[4:13] = np.eye(3).reshape(9)  # a valid rotation until the first input arrives
         state = WheelState(self.wheel.wheel_id, 0.0, values[1:4], values[4:13].reshape(3, 3), values[13:16],
                            values[16:19])
         plane = ContactPlane(values[_PLANE]) if self.info.terrain == CONTACT_PLANE else None
